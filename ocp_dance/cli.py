@@ -1,0 +1,234 @@
+"""The ``ocp-dance`` command line: one console script, one subcommand per job.
+
+Bad input gives one line on stderr (``ocp-dance: error: FILE: FIELD: what was expected``)
+and exit status 2, never a traceback; outputs are written only once all work succeeded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from .errors import OcpDanceError
+
+EXIT_INPUT = 2
+
+
+def _say(msg: str) -> None:
+    print(msg, flush=True)
+
+
+def _write_atomic(path: Path, write) -> None:
+    """Write through a temporary file in the same folder, then rename (nothing half-written)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+# ------------------------------------------------------------------ captures
+def _load_capture_args(args):
+    from .mocap import load_capture
+    from .mocap.synth import synthesize
+
+    if args.capture == "synthetic" or str(args.capture).startswith("synthetic:"):
+        seed = int(str(args.capture).split(":")[1]) if ":" in str(args.capture) else 1
+        cap, truth = synthesize(seed=seed)
+    else:
+        cap, truth = load_capture(args.capture, rate_hz=args.rate, units=args.units, skeleton=args.skeleton), None
+    if args.start is not None or args.end is not None:
+        cap = cap.window(args.start, args.end)
+    return cap, truth
+
+
+def _thresholds(args, base=None):
+    from .tasks.recognize import Thresholds
+
+    base = base or Thresholds()
+    d = asdict(base)
+    for k in d:
+        v = getattr(args, k, None)
+        if v is not None:
+            if v <= 0:
+                raise OcpDanceError(f"--{k.replace('_', '-')}: expected a positive value, got {v}")
+            d[k] = v
+    return Thresholds(**d)
+
+
+def _summary(rec) -> list[str]:
+    seq = rec.tasks
+    c = seq.counts()
+    lines = [
+        f"STEP {c['STEP']} (left {c['STEP_left']}, right {c['STEP_right']}), with mid-point {c['STEP_mid']}, "
+        f"STAND {c['STAND']}, SQUAT {c['SQUAT']}",
+    ]
+    mids = [f"{s.foot[0].upper()}@{s.mid.t1:.2f}s" for s in seq.steps if s.mid]
+    if mids:
+        lines.append("mid-points: " + ", ".join(mids))
+    sq = [f"{q.t1:.2f}s (d1 {q.d1 * 100:.1f} cm)" for q in seq.squats]
+    if sq:
+        lines.append("squats: " + ", ".join(sq))
+    return lines
+
+
+SWEEPS = {"l_step": [0.01 * k for k in range(1, 31)], "d_step": [0.02 * k for k in range(1, 31)]}
+
+
+def cmd_recognize(args) -> int:
+    from .tasks.recognize import recognize, sweep
+    from .viz import figures
+
+    cap, truth = _load_capture_args(args)
+    th = _thresholds(args)
+    rec = recognize(cap, th, args.markers)
+    for n in rec.tasks.extra.get("notes", []):
+        _say(f"note: {n}")
+    for line in _summary(rec):
+        _say(line)
+    for w in rec.warnings:
+        _say(f"warning: {w}")
+    sweeps = {}
+    for name in args.sweep or []:
+        names = list(SWEEPS) if name == "all" else [name]
+        for nm in names:
+            sweeps[nm] = sweep(cap, nm, SWEEPS[nm], th, args.markers)
+            _say(f"sweep {nm}: " + " ".join(f"{v:.2f}:{n}" + (f"/{m}" if nm == "d_step" else "") for v, n, m in sweeps[nm]))
+    out = Path(args.out)
+    _write_atomic(out, lambda p: rec.tasks.save(p))
+    _say(f"wrote {out}")
+    if args.plot:
+        _write_atomic(Path(args.plot), lambda p: figures.timeline(rec, p, truth=truth))
+        _say(f"wrote {args.plot}")
+    if sweeps:
+        sp = Path(args.sweep_plot) if args.sweep_plot else out.with_name(out.stem + "_sweep.png")
+        _write_atomic(sp, lambda p: figures.sweep_figure(sweeps.get("l_step", []), sweeps.get("d_step", []), p, asdict(th), Path(cap.source).name))
+        _say(f"wrote {sp}")
+    return 0
+
+
+def cmd_synth(args) -> int:
+    from .mocap.synth import write_synthetic
+
+    t = time.perf_counter()
+    paths = write_synthetic(args.out, seed=args.seed)
+    for k, p in paths.items():
+        _say(f"wrote {p}")
+    _say(f"synthetic dancer seed {args.seed} in {time.perf_counter() - t:.1f} s")
+    return 0
+
+
+def cmd_robots(args) -> int:
+    from .robots import describe_robots
+
+    for line in describe_robots():
+        _say(line)
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from .mocap.synth import write_synthetic
+    from .problem import load_problem
+    from .tasks.recognize import recognize
+    from .viz import figures
+
+    prob = load_problem(args.problem)
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    _say(f"[1/3] synthetic dancer (seed {prob.seed}) -> {out}")
+    paths = write_synthetic(out, seed=prob.seed)
+    from .mocap import load_capture
+    from .tasks.model import TaskSequence
+
+    cap = load_capture(paths["c3d"])
+    truth = TaskSequence.load(paths["truth"])
+    _say(f"[2/3] recognition of {paths['c3d'].name}")
+    rec = recognize(cap, prob.thresholds, prob.markers)
+    for line in _summary(rec):
+        _say("      " + line)
+    tasks = out / "tasks.json"
+    _write_atomic(tasks, lambda p: rec.tasks.save(p))
+    _say("[3/3] timeline figure")
+    fig = out / "timeline.png"
+    _write_atomic(fig, lambda p: figures.timeline(rec, p, truth=truth))
+    from .tasks.compare import compare_to_truth
+
+    cmp = compare_to_truth(rec.tasks, truth)
+    (out / "recognition_vs_truth.json").write_text(json.dumps(cmp, indent=1) + "\n")
+    _say(
+        f"done in {time.perf_counter() - t0:.1f} s: STEPs {cmp['n_steps']} (truth {cmp['n_steps_truth']}), "
+        f"timing error max {cmp['timing_err_max_s'] * 1000:.1f} ms, landing error max {cmp['landing_err_max_m'] * 100:.2f} cm"
+    )
+    _say(f"files: {paths['c3d']}, {paths['truth']}, {tasks}, {fig}, {out / 'recognition_vs_truth.json'}")
+    return 0
+
+
+# ------------------------------------------------------------------ parser
+def _capture_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rate", type=float, help="frame rate [Hz] for formats that store none (AMC; default 120)")
+    p.add_argument("--units", choices=["m", "cm", "mm", "inch"], help="length unit of the capture, overriding the file/detection")
+    p.add_argument("--skeleton", help="ASF skeleton for an AMC capture (default: the .asf beside it)")
+    p.add_argument("--markers", help="marker-set preset (default: picked from the names present)")
+    p.add_argument("--start", type=float, help="start of the window [s]")
+    p.add_argument("--end", type=float, help="end of the window [s]")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="ocp-dance", description="Make a biped humanoid robot dance what a human danced.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    p = sub.add_parser("demo", help="the whole job on the embedded synthetic dancer")
+    p.add_argument("--out", default="results/demo", help="output folder (default results/demo)")
+    p.add_argument("--problem", default=str(Path(__file__).resolve().parents[1] / "problems" / "default.toml"))
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("synth", help="generate the synthetic dancer: C3D + ground-truth task JSON")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--seed", type=int, default=1)
+    p.set_defaults(func=cmd_synth)
+
+    p = sub.add_parser("recognize", help="recognize the leg tasks of a capture (paper §4)")
+    p.add_argument("capture", help="C3D, BVH, AMC or MoCap Toolbox .mat file, or 'synthetic[:SEED]'")
+    p.add_argument("--out", required=True, help="task JSON to write")
+    p.add_argument("--plot", help="timeline figure (PNG) to write")
+    p.add_argument("--sweep", action="append", choices=["l_step", "d_step", "all"], help="threshold sweep (figure like Fig. 9)")
+    p.add_argument("--sweep-plot", help="sweep figure path (default: <out>_sweep.png)")
+    p.add_argument("--v-step", dest="v_step", type=float, help="[m/s] (default 0.04)")
+    p.add_argument("--l-step", dest="l_step", type=float, help="[m] (default 0.04)")
+    p.add_argument("--d-step", dest="d_step", type=float, help="[m] (default 0.15)")
+    p.add_argument("--l-squat", dest="l_squat", type=float, help="[m] (default 0.12)")
+    _capture_flags(p)
+    p.set_defaults(func=cmd_recognize)
+
+    p = sub.add_parser("robots", help="list the robots of the registry")
+    p.set_defaults(func=cmd_robots)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except OcpDanceError as e:
+        print(f"ocp-dance: error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    except OSError as e:
+        print(f"ocp-dance: error: {e.filename or ''}: {e.strerror or e}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("ocp-dance: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

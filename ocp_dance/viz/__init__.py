@@ -1,0 +1,1 @@
+"""Figures (matplotlib, headless) and, later, the Meshcat viewer. Never imported by solvers."""
