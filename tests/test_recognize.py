@@ -41,7 +41,7 @@ def test_two_steps_kick_and_squat(noise):
     assert len(seq.steps) == 2
     for step, (foot, t0, tf, r_f, yaw_f), has_mid in zip(seq.steps, truth["steps"], truth["mid"]):
         assert step.foot == foot
-        assert abs(step.t0 - t0) <= 3 * DT and abs(step.tf - tf) <= 3 * DT
+        assert abs(step.t0 - t0) <= 3 * DT + 1e-9 and abs(step.tf - tf) <= 3 * DT + 1e-9
         assert np.allclose(step.r_f, r_f, atol=0.005)
         assert abs(step.yaw_f - yaw_f) < math.radians(1)
         assert (step.mid is not None) == has_mid

@@ -12,7 +12,7 @@ What this implementation adds to the paper, each reported in the output:
   metatarsal), so a foot counts as moving only when no part of it rests on the floor: heel
   raises and pivots on the ball of the foot do not become STEPs, a STEP starts at toe-off
   and ends at the first contact. Speeds come from a Savitzky-Golay differentiator
-  (quadratic, ~0.1 s window), which keeps marker noise of a few mm well below ``v_step``.
+  (quadratic, 0.075 s window), which keeps marker noise of a few mm well below ``v_step``.
 * Two STEP segments of one foot with a pause in the air between them (the foot never comes
   down to the floor) are one STEP: a kick that holds its pose is not a STAND.
 * Waist descents and rises are found on the height signal with a hysteresis of
@@ -59,7 +59,7 @@ class Thresholds:
 class Options:
     """Robustness settings beyond the paper's thresholds."""
 
-    diff_window_s: float = 0.1  # [s] Savitzky-Golay window of the foot-speed differentiator
+    diff_window_s: float = 0.075  # [s] Savitzky-Golay window of the foot-speed differentiator
     height_window_s: float = 0.2  # [s] smoothing window of the waist height
     air_height: float = 0.03  # [m] foot above its stance level = in the air
     squat_hysteresis: float = 0.01  # [m] waist reversals smaller than this are noise
