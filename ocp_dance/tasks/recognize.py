@@ -63,6 +63,7 @@ class Options:
     height_window_s: float = 0.2  # [s] smoothing window of the waist height
     air_height: float = 0.03  # [m] foot above its stance level = in the air
     squat_hysteresis: float = 0.01  # [m] waist reversals smaller than this are noise
+    noise_factor: float = 2.5  # v_step is at least this times the feet's speed noise floor
     max_gap_s: float = 0.25  # [s] longest marker gap filled by interpolation
     spin_warn_rad: float = math.radians(15.0)  # support foot turning more than this: warned
     slide_warn_m: float = 0.05  # support foot sliding more than this: warned
@@ -160,38 +161,53 @@ def recognize(
     needed = sorted({n for r, names in mm.roles.items() if _needed_role(r) for n in names})
     notes = fill_gaps(cap, needed, options.max_gap_s)
 
-    # Foot points and floor.
+    # Foot points, speeds, the floor plane and heights.
     foot_pts: dict[str, list[np.ndarray]] = {}
     for s in SIDES:
-        pts = [mm.points(cap, f"{s}_{r}") for r in ("toe", "heel", "ankle", "mt5") if mm.has(f"{s}_{r}")]
-        foot_pts[s] = pts
-    lowest = np.minimum.reduce([p[:, 2] for s in SIDES for p in foot_pts[s]])
-    floor_z = float(np.nanpercentile(lowest, 1.0))
-
-    speed, height, ref, yaw = {}, {}, {}, {}
+        foot_pts[s] = [mm.points(cap, f"{s}_{r}") for r in FOOT_ROLES if mm.has(f"{s}_{r}")]
+    speed = {
+        s: np.min([np.linalg.norm(_savgol(p, options.diff_window_s, rate, deriv=1), axis=1) for p in foot_pts[s]], axis=0)
+        for s in SIDES
+    }
+    # Noise floor: a support foot's speed estimate never reaches 0 (marker noise, skeleton
+    # fits that skate). Where its typical level is above the paper's v_step, v_step is raised.
+    floor_speed = float(np.nanpercentile(np.concatenate([speed[s] for s in SIDES]), 20.0))
+    v_step = thresholds.v_step
+    if options.noise_factor * floor_speed > v_step:
+        v_step = options.noise_factor * floor_speed
+        warnings.append(
+            f"v_step raised from {thresholds.v_step:.3f} to {v_step:.3f} m/s: the support feet's speed noise floor "
+            f"(20th percentile {floor_speed:.3f} m/s) is above the paper's value"
+        )
+    plane, floor_note = _floor_plane(foot_pts, speed, v_step)
+    notes.append(floor_note)
+    floor_z = float(plane[0])
+    height, ref, yaw, stance = {}, {}, {}, {}
     for s in SIDES:
-        spd = [np.linalg.norm(_savgol(p, options.diff_window_s, rate, deriv=1), axis=1) for p in foot_pts[s]]
-        speed[s] = np.min(spd, axis=0)
-        height[s] = np.min([p[:, 2] for p in foot_pts[s]], axis=0) - floor_z
+        low = np.argmin(np.stack([p[:, 2] for p in foot_pts[s]]), axis=0)
+        lowest = np.stack([p for p in foot_pts[s]])[low, np.arange(len(t))]
+        height[s] = lowest[:, 2] - _plane_z(plane, lowest)
+        slow = speed[s] < v_step
+        stance[s] = float(np.nanmedian(height[s][slow])) if slow.any() else float(np.nanpercentile(height[s], 5))
         back = mm.points(cap, f"{s}_heel") if mm.has(f"{s}_heel") else mm.points(cap, f"{s}_ankle")
         toe = mm.points(cap, f"{s}_toe")
         mid = 0.5 * (back + toe)
-        mid[:, 2] -= floor_z
+        mid[:, 2] -= _plane_z(plane, mid)
         ref[s] = mid
         yaw[s] = _heading(toe - back)
 
-    wh = _savgol(mm.points(cap, "pelvis")[:, 2] - floor_z, options.height_window_s, rate)
+    pel = mm.points(cap, "pelvis")
+    wh = _savgol(pel[:, 2] - _plane_z(plane, pel), options.height_window_s, rate)
     waist_yaw = _waist_yaw(cap, mm)
 
     # STEP segments per foot (eq. 1), with pauses in the air merged.
     raw: list[tuple[str, int, int]] = []
+    airborne = {s: height[s] > stance[s] + options.air_height for s in SIDES}
     for s in SIDES:
-        stance = float(np.nanpercentile(height[s], 5.0))
-        airborne = height[s] > stance + options.air_height
-        segs = _runs(speed[s] >= thresholds.v_step)
+        segs = _runs(speed[s] >= v_step)
         merged: list[list[int]] = []
         for i, j in segs:
-            if merged and np.all(airborne[merged[-1][1] + 1 : i]):
+            if merged and np.all(airborne[s][merged[-1][1] + 1 : i]):
                 merged[-1][1] = j
             else:
                 merged.append([i, j])
@@ -202,7 +218,11 @@ def recognize(
     raw.sort(key=lambda r: r[1])
 
     steps = _exclusive(raw, t, warnings)
-    _target_class_warnings(t, height, steps, ref, yaw, options, warnings)
+    flat = {}
+    for s in SIDES:
+        fastest = np.max([np.linalg.norm(_savgol(p, options.diff_window_s, rate, deriv=1), axis=1) for p in foot_pts[s]], axis=0)
+        flat[s] = (fastest < 2 * v_step) & ~airborne[s]
+    _target_class_warnings(t, airborne, flat, steps, ref, yaw, options, warnings)
 
     # Skill parameters.
     n = len(t)
@@ -246,11 +266,59 @@ def recognize(
             "warnings": warnings,
         },
     )
+    seq.extra["v_step_used"] = v_step
     return Recognition(seq, t, speed, height, ref, yaw, wh, waist_yaw, floor_z, warnings)
 
 
+FOOT_ROLES = ("toe", "heel", "ankle", "mt5", "ball")
+
+
+def _plane_z(plane: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Floor height under the points p (..., 3): plane = (a, b, c) for z = a + b x + c y."""
+    return plane[0] + plane[1] * p[..., 0] + plane[2] * p[..., 1]
+
+
+def _floor_plane(foot_pts, speed, v_step) -> tuple[np.ndarray, str]:
+    """Fit the floor z = a + b x + c y to the lowest foot point while a foot rests.
+
+    Slopes are fitted only along horizontal directions where the resting feet spread over
+    more than 1 m (elsewhere a tilt cannot be told from posture); the lower half of the
+    residuals is kept for a second fit, so lifted heels do not raise the floor.
+    """
+    pts = []
+    for s in SIDES:
+        stack = np.stack(foot_pts[s])  # (M, N, 3)
+        low = np.argmin(stack[:, :, 2], axis=0)
+        lowest = stack[low, np.arange(stack.shape[1])]
+        keep = (speed[s] < v_step) & np.isfinite(lowest).all(axis=1)
+        pts.append(lowest[keep])
+    P = np.concatenate(pts) if pts else np.zeros((0, 3))
+    if len(P) < 10:
+        P = np.concatenate([np.stack(foot_pts[s]).reshape(-1, 3) for s in SIDES])
+        P = P[np.isfinite(P).all(axis=1)]
+        return np.array([float(np.percentile(P[:, 2], 1.0)), 0.0, 0.0]), "floor: too few resting-foot samples; level floor at the 1st percentile"
+    xy = P[:, :2] - P[:, :2].mean(axis=0)
+    w, V = np.linalg.eigh(np.cov(xy.T))
+    spans = [float(np.ptp(xy @ V[:, k])) for k in range(2)]
+    dirs = [V[:, k] for k in range(2) if spans[k] > 1.0]
+    z = P[:, 2]
+    for _ in range(2):
+        A = np.column_stack([np.ones(len(P))] + [xy @ d for d in dirs])
+        coef, *_ = np.linalg.lstsq(A, z, rcond=None)
+        r = z - A @ coef
+        keep = r <= np.median(r)
+        A, z_fit = A[keep], z[keep]
+        coef, *_ = np.linalg.lstsq(A, z_fit, rcond=None)
+    slope = np.zeros(2)
+    for d, c in zip(dirs, coef[1:]):
+        slope += c * d
+    a = coef[0] - slope @ P[:, :2].mean(axis=0)
+    tilt = math.degrees(math.atan(np.linalg.norm(slope)))
+    return np.array([a, slope[0], slope[1]]), f"floor: z = {a:.3f} m at the origin, tilt {tilt:.2f} deg, from {len(P)} resting-foot samples"
+
+
 def _needed_role(role: str) -> bool:
-    return role == "pelvis" or role.endswith(("_toe", "_heel", "_ankle", "_mt5", "_hip"))
+    return role == "pelvis" or role.endswith(("_toe", "_heel", "_ankle", "_mt5", "_ball", "_hip"))
 
 
 def _circmean(a: np.ndarray) -> float:
@@ -293,8 +361,13 @@ def _exclusive(raw, t, warnings):
     return [tuple(x) for x in out]
 
 
-def _target_class_warnings(t, height, steps, ref, yaw, options, warnings):
-    both_air = (height["left"] > options.air_height) & (height["right"] > options.air_height)
+def _target_class_warnings(t, airborne, flat, steps, ref, yaw, options, warnings):
+    """Warn about spans outside the paper's target class (§3.1).
+
+    Spin and slide are measured only where the foot is flat and resting (every marker slow,
+    not lifted), so the heel-to-toe roll at lift-off and landing is not mistaken for them.
+    """
+    both_air = airborne["left"] & airborne["right"]
     runs = [(i, j) for i, j in _runs(both_air) if j - i >= 2]
     if runs:
         warnings.append(f"both feet off the floor (flight phase) at {_spans(t, runs)}")
@@ -305,10 +378,12 @@ def _target_class_warnings(t, height, steps, ref, yaw, options, warnings):
     for s in SIDES:
         spins, slides = [], []
         for i, j in _runs(~moving[s]):
-            if j - i < 3:
+            sel = np.arange(i, j + 1)[flat[s][i : j + 1]]
+            if len(sel) < 3:
                 continue
-            dyaw = np.nanmax(np.abs(_wrap(yaw[s][i : j + 1] - _circmean(yaw[s][i : j + 1]))))
-            dpos = np.nanmax(np.linalg.norm(ref[s][i : j + 1, :2] - np.nanmedian(ref[s][i : j + 1, :2], axis=0), axis=1))
+            ys, ps = yaw[s][sel], ref[s][sel, :2]
+            dyaw = np.nanmax(np.abs(_wrap(ys - _circmean(ys))))
+            dpos = np.nanmax(np.linalg.norm(ps - np.nanmedian(ps, axis=0), axis=1))
             if 2 * dyaw > options.spin_warn_rad:
                 spins.append((i, j))
             if 2 * dpos > options.slide_warn_m:

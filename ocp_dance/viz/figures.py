@@ -69,7 +69,7 @@ def timeline(rec, path: str | Path, title: str | None = None, truth=None, span: 
         axes[2].plot(t, rec.speed[s], color=COLORS[s], lw=0.8, label=f"{s} foot speed")
     axes[1].set_ylabel("foot height [m]")
     axes[1].legend(loc="upper right", fontsize=8)
-    v = seq.thresholds.get("v_step")
+    v = seq.extra.get("v_step_used", seq.thresholds.get("v_step"))
     if v:
         axes[2].axhline(v, color="k", ls=":", lw=0.8, label=f"v_step = {v} m/s")
     axes[2].set_ylabel("speed [m/s]")
