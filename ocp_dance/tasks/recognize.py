@@ -63,6 +63,7 @@ class Options:
     height_window_s: float = 0.2  # [s] smoothing window of the waist height
     air_height: float = 0.03  # [m] foot above its stance level = in the air
     squat_hysteresis: float = 0.01  # [m] waist reversals smaller than this are noise
+    squat_rest_speed: float = 0.02  # [m/s] waist slower than this is at rest (squat start/end)
     noise_factor: float = 2.5  # v_step is at least this times the feet's speed noise floor
     max_gap_s: float = 0.25  # [s] longest marker gap filled by interpolation
     spin_warn_rad: float = math.radians(15.0)  # support foot turning more than this: warned
@@ -245,7 +246,7 @@ def recognize(
     for a, b in zip(edges[0::2], edges[1::2]):
         if b > a:
             tasks.append(Stand(float(t[a]), float(t[b])))
-    tasks += _squats(t, wh, thresholds.l_squat, options.squat_hysteresis)
+    tasks += _squats(t, wh, thresholds.l_squat, options.squat_hysteresis, options.squat_rest_speed)
 
     avg0 = slice(0, max(1, min(n, int(0.1 * rate))))
     initial = {
@@ -413,25 +414,32 @@ def _mid_point(t, ref_s, foot_pts, s, i, j, origin, syaw, d_step, mm, cap, floor
     return MidPoint(float(t[k_abs]), [float(r1[0]), float(r1[1]), float(p[k, 2])], [0.0, pitch, yaw1])
 
 
-def _squats(t, h, l_squat, eps):
-    """Eq. (4) on the smoothed waist height with a hysteresis of eps [m]."""
+def _squats(t, h, l_squat, eps, v_flat):
+    """Eq. (4) on the smoothed waist height h [m].
+
+    Descents and rises are the alternating extremes of h with a hysteresis of eps [m] (so
+    noise does not cut a squat into pieces). The descent starts where the waist last rested
+    before its steepest descent (|dh/dt| < v_flat [m/s]), or at the preceding peak; the rise
+    ends likewise. A waist that sinks into the squat straight from a step's bob therefore
+    starts its SQUAT where it came to rest, as eq. (4) does on noise-free data.
+    """
+    dt = float(t[1] - t[0])
+    v = np.gradient(h, dt)
     ext = _zigzag(h, eps)  # alternating extremes: (index, +1 peak / -1 trough)
     out = []
     for a, b, c in zip(ext, ext[1:], ext[2:]):
         if not (a[1] == 1 and b[1] == -1 and c[1] == 1):
             continue
         i0, i1, i2 = a[0], b[0], c[0]
-        tol_a = max(0.002, 0.01 * (h[i0] - h[i1]))
-        tol_c = max(0.002, 0.01 * (h[i2] - h[i1]))
-        # start of the descent / end of the rise
-        s0 = i0 + int(np.flatnonzero(h[i0 : i1 + 1] >= h[i0] - tol_a)[-1])
-        s2 = i1 + int(np.flatnonzero(h[i1 : i2 + 1] >= h[i2] - tol_c)[0])
-        w = max(1, int(round(0.1 / (t[1] - t[0]))))
-        h_start = float(np.mean(h[max(0, s0 - w) : s0 + 1]))
-        h_end = float(np.mean(h[s2 : s2 + w + 1]))
-        path = (h_start - h[i1]) + (h_end - h[i1])
+        k_down = i0 + int(np.argmin(v[i0 : i1 + 1]))
+        k_up = i1 + int(np.argmax(v[i1 : i2 + 1]))
+        rest_before = np.flatnonzero(np.abs(v[i0 : k_down + 1]) < v_flat)
+        rest_after = np.flatnonzero(np.abs(v[k_up : i2 + 1]) < v_flat)
+        s0 = i0 + int(rest_before[-1]) if rest_before.size else i0
+        s2 = k_up + int(rest_after[0]) if rest_after.size else i2
+        path = (h[s0] - h[i1]) + (h[s2] - h[i1])
         if path >= l_squat and s0 < i1 < s2:
-            out.append(Squat(float(t[s0]), float(t[i1]), float(t[s2]), float(h_start - h[i1])))
+            out.append(Squat(float(t[s0]), float(t[i1]), float(t[s2]), float(h[s0] - h[i1])))
     return out
 
 

@@ -1,0 +1,114 @@
+"""The command line: recognition end to end, and one clear line for every kind of bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from builders import two_step_capture
+from ocp_dance.cli import main
+from ocp_dance.mocap.c3d import write_c3d
+from ocp_dance.mocap.capture import Capture
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def good_c3d(path, **kw):
+    cap, _ = two_step_capture(**kw)
+    write_c3d(cap, path)
+    return cap
+
+
+def test_recognize_writes_json_and_figures(tmp_path, capsys):
+    """recognize prints a summary and writes the task JSON, the timeline and the sweep."""
+    c3d = tmp_path / "two.c3d"
+    good_c3d(c3d, noise=0.001)
+    out = tmp_path / "tasks.json"
+    code, stdout, err = run(capsys, "recognize", c3d, "--out", out, "--plot", tmp_path / "tl.png", "--sweep", "l_step")
+    assert code == 0, err
+    assert "STEP 2 (left 1, right 1), with mid-point 1" in stdout
+    d = json.loads(out.read_text())
+    assert d["format"] == "ocp-dance/tasks@1" and len([t for t in d["tasks"] if t["type"] == "SQUAT"]) == 1
+    assert (tmp_path / "tl.png").stat().st_size > 10_000
+    assert (tmp_path / "tasks_sweep.png").stat().st_size > 10_000
+    code, stdout, _ = run(capsys, "recognize", c3d, "--out", out, "--l-step", "0.35")
+    assert code == 0 and "STEP 1 " in stdout
+
+
+def _bad(tmp_path, kind):
+    p = tmp_path / f"bad_{kind}.c3d"
+    cap, _ = two_step_capture()
+    if kind == "empty":
+        p.write_bytes(b"")
+    elif kind == "truncated":
+        write_c3d(cap, p)
+        data = p.read_bytes()
+        p.write_bytes(data[: len(data) // 2])
+    elif kind == "not_bvh":
+        p = tmp_path / "bad.bvh"
+        p.write_text("this is not a BVH file\njust some text\n")
+    elif kind == "no_feet":
+        pts = {k: v for k, v in cap.points.items() if k in ("C7", "LFHD", "RFHD", "LASI", "RASI", "LPSI", "RPSI")}
+        write_c3d(Capture(cap.times, pts, cap.rate_hz, "x"), p)
+    elif kind == "all_nan":
+        cap.points["LTOE"][:] = np.nan
+        cap.points["LHEE"][:] = np.nan
+        cap.points["LANK"][:] = np.nan
+        write_c3d(cap, p)
+    elif kind == "mm_as_m":
+        pts = {k: v * 1000 for k, v in cap.points.items()}
+        write_c3d(Capture(cap.times, pts, cap.rate_hz, "x"), p, units="m")
+    elif kind == "short":
+        write_c3d(cap.window(0.0, 0.5), p)
+    return p
+
+
+EXPECT = {
+    "empty": "empty",
+    "truncated": "trunc",
+    "not_bvh": "bvh",
+    "no_feet": "C7",
+    "all_nan": "LTOE",
+    "mm_as_m": "units",
+    "short": "1.0 s",
+}
+
+
+@pytest.mark.parametrize("kind", list(EXPECT))
+def test_bad_input_gives_one_clear_line(tmp_path, capsys, kind):
+    """Bad capture: exit status 2, one line naming the file and what was expected, no traceback,
+    and an existing output file is left untouched."""
+    p = _bad(tmp_path, kind)
+    out = tmp_path / "tasks.json"
+    out.write_text("precious")
+    code, stdout, err = run(capsys, "recognize", p, "--out", out)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    assert p.name in lines[0]
+    assert EXPECT[kind].lower() in lines[0].lower(), lines[0]
+    assert out.read_text() == "precious"
+
+
+def test_bad_threshold_flag(tmp_path, capsys):
+    c3d = tmp_path / "two.c3d"
+    good_c3d(c3d)
+    code, _, err = run(capsys, "recognize", c3d, "--out", tmp_path / "t.json", "--v-step", "-1")
+    assert code == 2 and "--v-step" in err and len(err.strip().splitlines()) == 1
+
+
+def test_missing_file(tmp_path, capsys):
+    code, _, err = run(capsys, "recognize", tmp_path / "nope.c3d", "--out", tmp_path / "t.json")
+    assert code == 2 and "nope.c3d" in err and len(err.strip().splitlines()) == 1
+
+
+def test_robots_lists_both(capsys):
+    code, stdout, _ = run(capsys, "robots")
+    assert code == 0 and "talos" in stdout and "g1" in stdout
