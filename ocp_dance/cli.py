@@ -205,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep-plot", help="sweep figure path (default: <out>_sweep.png)")
     p.add_argument("--v-step", dest="v_step", type=float, help="[m/s] (default 0.04)")
     p.add_argument("--l-step", dest="l_step", type=float, help="[m] (default 0.04)")
-    p.add_argument("--d-step", dest="d_step", type=float, help="[m] (default 0.15)")
+    p.add_argument("--d-step", dest="d_step", type=float, help="[m] (default 0.30)")
     p.add_argument("--l-squat", dest="l_squat", type=float, help="[m] (default 0.12)")
     _capture_flags(p)
     p.set_defaults(func=cmd_recognize)

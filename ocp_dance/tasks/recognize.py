@@ -51,7 +51,7 @@ class Thresholds:
 
     v_step: float = 0.04  # [m/s] foot speed above which the foot is moving (eq. 1)
     l_step: float = 0.04  # [m] distance a STEP must travel (eq. 1)
-    d_step: float = 0.15  # [m] deviation from f_2 that makes a mid-point (eq. 3); see README
+    d_step: float = 0.30  # [m] deviation from f_2 that makes a mid-point (eq. 3); see README
     l_squat: float = 0.12  # [m] vertical waist path of a SQUAT (eq. 4)
 
 
