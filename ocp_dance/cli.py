@@ -222,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
     except OcpDanceError as e:
         print(f"ocp-dance: error: {e}", file=sys.stderr)
         return EXIT_INPUT
+    except BrokenPipeError:  # output piped into e.g. `head`
+        return 0
     except OSError as e:
         print(f"ocp-dance: error: {e.filename or ''}: {e.strerror or e}", file=sys.stderr)
         return EXIT_INPUT

@@ -263,7 +263,7 @@ def recognize(
             "markers": mm.preset,
             "floor_z": floor_z,
             "foot_point": "horizontal midpoint of heel (else ankle) and toe; yaw heel->toe",
-            "notes": list(cap.notes) + list(notes),
+            "notes": list(dict.fromkeys(list(cap.notes) + list(notes))),
             "warnings": warnings,
         },
     )
@@ -315,7 +315,7 @@ def _floor_plane(foot_pts, speed, v_step) -> tuple[np.ndarray, str]:
         slope += c * d
     a = coef[0] - slope @ P[:, :2].mean(axis=0)
     tilt = math.degrees(math.atan(np.linalg.norm(slope)))
-    return np.array([a, slope[0], slope[1]]), f"floor: z = {a:.3f} m at the origin, tilt {tilt:.2f} deg, from {len(P)} resting-foot samples"
+    return np.array([a, slope[0], slope[1]]), f"floor (resting level of the lowest foot marker): z = {a:.3f} m at the origin, tilt {tilt:.2f} deg, from {len(P)} resting-foot samples"
 
 
 def _needed_role(role: str) -> bool:

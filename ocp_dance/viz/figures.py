@@ -74,6 +74,7 @@ def timeline(rec, path: str | Path, title: str | None = None, truth=None, span: 
         axes[2].axhline(v, color="k", ls=":", lw=0.8, label=f"v_step = {v} m/s")
     axes[2].set_ylabel("speed [m/s]")
     axes[2].set_yscale("symlog", linthresh=0.05)
+    axes[2].set_ylim(0, None)
     axes[2].legend(loc="upper right", fontsize=8)
     axes[3].plot(t, rec.waist_height, color=COLORS["SQUAT"], lw=0.9)
     for sq in seq.squats:
