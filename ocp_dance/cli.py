@@ -142,7 +142,16 @@ def cmd_demo(args) -> int:
     from .tasks.recognize import recognize
     from .viz import figures
 
-    prob = load_problem(args.problem)
+    if args.problem:
+        prob = load_problem(args.problem)
+    elif Path("problems/default.toml").is_file():
+        prob = load_problem("problems/default.toml")
+    else:
+        from .problem import Problem
+
+        prob = Problem(path=Path("<built-in default>"), name="default", capture="synthetic")
+    if prob.capture != "synthetic":
+        raise OcpDanceError(f"{prob.path}: capture: the demo runs the synthetic dancer; use 'recognize' for a file")
     out = Path(args.out)
     t0 = time.perf_counter()
     _say(f"[1/3] synthetic dancer (seed {prob.seed}) -> {out}")
@@ -189,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="the whole job on the embedded synthetic dancer")
     p.add_argument("--out", default="results/demo", help="output folder (default results/demo)")
-    p.add_argument("--problem", default=str(Path(__file__).resolve().parents[1] / "problems" / "default.toml"))
+    p.add_argument("--problem", help="problem TOML (default: problems/default.toml if present, else the built-in default)")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("synth", help="generate the synthetic dancer: C3D + ground-truth task JSON")

@@ -112,3 +112,36 @@ def test_missing_file(tmp_path, capsys):
 def test_robots_lists_both(capsys):
     code, stdout, _ = run(capsys, "robots")
     assert code == 0 and "talos" in stdout and "g1" in stdout
+
+
+def test_demo_outside_the_repo(tmp_path, capsys, monkeypatch):
+    """`ocp-dance demo` works from any folder (built-in default problem) and names its files."""
+    monkeypatch.chdir(tmp_path)
+    code, stdout, err = run(capsys, "demo", "--out", "demo")
+    assert code == 0, err
+    for f in ("synth_seed1.c3d", "synth_seed1_truth.json", "tasks.json", "timeline.png", "recognition_vs_truth.json"):
+        assert (tmp_path / "demo" / f).is_file()
+        assert f in stdout
+    cmp = json.loads((tmp_path / "demo" / "recognition_vs_truth.json").read_text())
+    assert cmp["n_steps"] == cmp["n_steps_truth"]
+
+
+def test_problem_file_errors(tmp_path):
+    """Problem TOML: unknown key, bad type and missing capture are one-line errors naming them."""
+    from ocp_dance.errors import ProblemDefinitionError
+    from ocp_dance.problem import load_problem
+
+    cases = {
+        'capture = "synthetic"\nbogus = 1\n': "bogus",
+        'capture = "synthetic"\nseed = "one"\n': "seed",
+        'capture = "nope.c3d"\n': "capture",
+        'capture = "synthetic"\n[recognition]\nl_step = "4 cm"\n': "recognition.l_step",
+        'capture = "synthetic"\nunits = "furlong"\n': "units",
+    }
+    for text, field in cases.items():
+        p = tmp_path / "p.toml"
+        p.write_text(text)
+        with pytest.raises(ProblemDefinitionError) as e:
+            load_problem(p)
+        msg = str(e.value)
+        assert field in msg and "p.toml" in msg and "\n" not in msg
