@@ -1,0 +1,202 @@
+"""Analytic-free leg inverse kinematics: root placement + sole placements -> leg joints.
+
+Given the world placement of the floating base (the free-flyer root joint) and the desired
+world placements of both sole centres (the sole frame placement times the sole offset, as
+:meth:`~ocp_dance.robots.registry.Robot.sole_placement` defines them), the six joints of
+each leg are solved by damped Newton (Levenberg-Marquardt) on the SE(3) log error
+
+    e = log6(oM_des^-1 * oM_cur)            (6,) [m, rad], expressed in the sole-centre frame
+
+with the sole-centre frame Jacobian in Pinocchio's LOCAL convention restricted to that leg's
+velocity columns, ``J_e = Jlog6(oM_des^-1 oM_cur) @ J_local[:, leg_v]``. Each leg is a
+separate chain hanging from the root, so both legs are solved independently. The rest of
+the configuration (upper body) is left as in ``q_guess``; the root part ``q[0:7]`` is
+overwritten by ``base``.
+
+Joint limits are *checked and reported* after convergence, never clipped: a leg that must
+leave its limits to reach its target is returned unclipped with ``info["within_limits"]``
+False and the offending joints listed. Failure to converge (unreachable target, singular
+leg) raises nothing: the best iterate (smallest error norm) is returned with
+``info["converged"] = False``.
+
+Conventions: SI units (m, rad); world z up; configurations are Pinocchio's
+``[x y z qx qy qz qw, joints]``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+SIDES = ("left", "right")
+
+_LAMBDA0 = 1e-3      # initial LM damping [dimensionless, on J^T J]
+_LAMBDA_MIN = 1e-12
+_LAMBDA_MAX = 1e8
+_LIMIT_EPS = 1e-9    # [rad] tolerance of the joint-limit check
+
+
+def _leg_idx(robot, side: str) -> tuple[np.ndarray, np.ndarray]:
+    i = SIDES.index(side)
+    return np.asarray(robot.leg_q[i], int), np.asarray(robot.leg_v[i], int)
+
+
+def _sole_error(model, data, fid: int, offset: pin.SE3, target: pin.SE3, q: np.ndarray,
+                want_jac: bool, leg_v: np.ndarray):
+    """Error (6,), residuals (pos [m], rot [rad]) and optionally the (6, 6) error Jacobian."""
+    if want_jac:
+        pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
+    else:
+        pin.forwardKinematics(model, data, q)
+    oMc = pin.updateFramePlacement(model, data, fid) * offset
+    dM = target.actInv(oMc)
+    e = pin.log6(dM).vector
+    pos = float(np.linalg.norm(oMc.translation - target.translation))
+    rot = float(np.linalg.norm(pin.log3(target.rotation.T @ oMc.rotation)))
+    if not want_jac:
+        return e, pos, rot, None
+    Jf = pin.getFrameJacobian(model, data, fid, pin.LOCAL)            # (6, nv), sole frame
+    Jc = offset.toActionMatrixInverse() @ Jf[:, leg_v]                 # sole-centre frame
+    return e, pos, rot, pin.Jlog6(dM) @ Jc
+
+
+def solve_legs(
+    robot,
+    q_guess: np.ndarray,
+    base: pin.SE3,
+    feet: dict[str, pin.SE3],
+    tol: float = 1e-9,
+    max_iter: int = 50,
+    knee_margin: float | None = None,
+    data: pin.Data | None = None,
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """Solve the 12 leg joints so that both sole centres reach their world placements.
+
+    Args:
+        robot: a :class:`~ocp_dance.robots.registry.Robot` (free-flyer model, ``sole_frame_ids``,
+            ``sole_offsets`` (2, 3) [m], ``leg_q`` / ``leg_v`` (2, 6) indices [left, right]).
+        q_guess: (nq,) warm start; its leg joints start the iterations, its other
+            non-root joints are returned unchanged.
+        base: world placement of the root (free-flyer) joint; written into ``q[0:7]``.
+        feet: ``{"left": SE3, "right": SE3}`` desired world placements of the sole centres.
+            A missing side is left at its ``q_guess`` joints (not solved, not reported).
+        tol: convergence threshold on both the position error [m] and the orientation error
+            [rad] of each sole centre.
+        max_iter: maximum number of Newton iterations per leg (accepted or rejected steps).
+        knee_margin: [rad] required knee flexion from the extended knee (default
+            ``robot.execution.theta_s``); reported, not enforced.
+        data: Pinocchio data to use (default: a fresh one).
+
+    Returns:
+        q: (nq,) configuration; on failure the best iterate found (not clipped).
+        info: dict with
+            ``converged`` (bool, both legs), ``iterations`` {side: int},
+            ``pos_error`` {side: [m]} ``|p_cur - p_des|``, ``rot_error`` {side: [rad]}
+            ``|log3(R_des^T R_cur)|``, ``converged_side`` {side: bool},
+            ``within_limits`` (bool), ``limit_violations`` [(joint name, value, lower, upper)],
+            ``knee_margin`` (2,) [rad] knee flexion from the extended knee [left, right],
+            ``knee_ok`` (2,) bool, margin >= ``knee_margin`` (the straight-knee margin).
+    """
+    model = robot.model
+    data = model.createData() if data is None else data
+    q = np.array(q_guess, dtype=float, copy=True)
+    q[0:7] = pin.SE3ToXYZQUAT(base)
+    info: dict[str, Any] = {"iterations": {}, "pos_error": {}, "rot_error": {}, "converged_side": {}}
+    for side, target in feet.items():
+        i = SIDES.index(side)
+        lq, lv = _leg_idx(robot, side)
+        fid = robot.sole_frame_ids[i]
+        offset = pin.SE3(np.eye(3), np.asarray(robot.sole_offsets[i], float))
+        e, pos, rot, J = _sole_error(model, data, fid, offset, target, q, True, lv)
+        cost = float(e @ e)
+        best = (cost, q[lq].copy(), pos, rot)
+        lam = _LAMBDA0
+        it = 0
+        while it < max_iter and not (pos < tol and rot < tol):
+            it += 1
+            H = J.T @ J
+            g = J.T @ e
+            dv = np.linalg.solve(H + lam * (np.diag(np.diag(H)) + 1e-9 * np.eye(6)), -g)
+            full = np.zeros(model.nv)
+            full[lv] = dv
+            q_new = pin.integrate(model, q, full)
+            e_n, pos_n, rot_n, J_n = _sole_error(model, data, fid, offset, target, q_new, True, lv)
+            cost_n = float(e_n @ e_n)
+            if cost_n < cost:
+                q, e, pos, rot, J, cost = q_new, e_n, pos_n, rot_n, J_n, cost_n
+                lam = max(lam / 10.0, _LAMBDA_MIN)
+                if cost < best[0]:
+                    best = (cost, q[lq].copy(), pos, rot)
+            else:
+                lam = min(lam * 10.0, _LAMBDA_MAX)
+                if lam >= _LAMBDA_MAX:
+                    break  # stalled: no descent direction left (unreachable / singular)
+        q[lq] = best[1]
+        info["iterations"][side] = it
+        info["pos_error"][side] = best[2]
+        info["rot_error"][side] = best[3]
+        info["converged_side"][side] = bool(best[2] < tol and best[3] < tol)
+    info["converged"] = all(info["converged_side"].values())
+    viol = []
+    for side in feet:
+        for jname in robot.leg_joints[side]:
+            jnt = model.joints[model.getJointId(jname)]
+            for k in range(jnt.idx_q, jnt.idx_q + jnt.nq):
+                lo, hi = model.lowerPositionLimit[k], model.upperPositionLimit[k]
+                if not lo - _LIMIT_EPS <= q[k] <= hi + _LIMIT_EPS:
+                    viol.append((jname, float(q[k]), float(lo), float(hi)))
+    info["within_limits"] = not viol
+    info["limit_violations"] = viol
+    margin = robot.execution.theta_s if knee_margin is None else float(knee_margin)
+    km = robot.knee_margin(q)
+    info["knee_margin"] = km
+    info["knee_ok"] = km >= margin
+    return q, info
+
+
+def solve_legs_trajectory(
+    robot,
+    q0: np.ndarray,
+    bases: list[pin.SE3],
+    feet: list[dict[str, pin.SE3]],
+    tol: float = 1e-9,
+    max_iter: int = 50,
+    knee_margin: float | None = None,
+) -> tuple[np.ndarray, list[dict[str, Any]]]:
+    """Solve :func:`solve_legs` frame by frame, warm-starting each frame from the previous one.
+
+    Args:
+        robot: the robot.
+        q0: (nq,) warm start of the first frame and the upper-body pose of every frame, or
+            (N, nq) one configuration per frame (its upper body is kept for that frame; its
+            legs warm-start only frame 0, later frames start from the previous solution).
+        bases: N root placements (world).
+        feet: N dicts ``{side: SE3}`` of sole-centre targets (world).
+        tol, max_iter, knee_margin: as in :func:`solve_legs`.
+
+    Returns:
+        Q: (N, nq) configurations; infos: N info dicts (check ``info["converged"]`` per frame:
+        a non-converged frame holds the best iterate and still warm-starts the next one).
+    """
+    if len(bases) != len(feet):
+        raise ValueError(f"bases ({len(bases)}) and feet ({len(feet)}) differ in length")
+    q0 = np.asarray(q0, float)
+    N = len(bases)
+    per_frame = q0.ndim == 2
+    if per_frame and q0.shape[0] != N:
+        raise ValueError(f"q0 has {q0.shape[0]} frames, expected {N}")
+    legs = np.concatenate([np.asarray(robot.leg_q[i], int) for i in range(2)])
+    data = robot.model.createData()
+    Q = np.empty((N, robot.model.nq))
+    infos = []
+    prev = q0[0] if per_frame else q0
+    for k in range(N):
+        guess = (q0[k] if per_frame else q0).copy()
+        guess[legs] = prev[legs]
+        q, info = solve_legs(robot, guess, bases[k], feet[k], tol, max_iter, knee_margin, data)
+        Q[k] = q
+        infos.append(info)
+        prev = q
+    return Q, infos
