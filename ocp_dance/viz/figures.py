@@ -71,7 +71,7 @@ def timeline(rec, path: str | Path, title: str | None = None, truth=None, span: 
     axes[1].legend(loc="upper right", fontsize=8)
     v = seq.extra.get("v_step_used", seq.thresholds.get("v_step"))
     if v:
-        axes[2].axhline(v, color="k", ls=":", lw=0.8, label=f"v_step = {v} m/s")
+        axes[2].axhline(v, color="k", ls=":", lw=0.8, label=f"v_step = {v:.3g} m/s")
     axes[2].set_ylabel("speed [m/s]")
     axes[2].set_yscale("symlog", linthresh=0.05)
     axes[2].set_ylim(0, None)
