@@ -1,0 +1,165 @@
+"""Self-collision distances of a registry robot (Pinocchio + coal).
+
+>>> from ocp_dance.robots import load_robot
+>>> from ocp_dance.robots.collision import SelfCollision
+>>> robot = load_robot("talos")
+>>> sc = SelfCollision(robot)
+>>> d, (a, b) = sc.min_distance(robot.standing_q())   # [m], closest pair's geometry names
+
+The checked pairs are all pairs of the robot's collision geometries, minus
+
+1. the pairs the robot's SRDF disables (``<disable_collisions>``), when it has one;
+2. the pairs of geometries on the same joint or on a parent/child pair of joints
+   (adjacent links touch by design);
+3. the pairs already touching or penetrating (distance <= ``touch_tol``) in the standing
+   posture ``robot.standing_q()``: they would flag every motion (the meshes overlap by
+   design, e.g. a hip cover over the pelvis); :meth:`SelfCollision.describe` reports them as
+   "disabled: touching at standing posture".
+
+Distances are signed [m]: > 0 apart, <= 0 in contact or penetrating (coal's penetration
+depth for meshes is only a lower bound of the overlap; its sign is what matters).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .registry import Robot
+
+
+@dataclass
+class PairCounts:
+    """Pair counts of each filtering stage.
+
+    Attributes:
+        total: pairs of ``addAllCollisionPairs`` (all pairs of geometries on different joints:
+            Pinocchio already skips pairs on the same joint).
+        srdf_removed: pairs disabled by the SRDF (0 without SRDF).
+        adjacent_removed: pairs on the same joint or on parent/child joints (after the SRDF).
+        standing_removed: pairs touching/penetrating in the standing posture (after the above).
+        active: pairs left, checked by :meth:`SelfCollision.distances`.
+    """
+
+    total: int
+    srdf_removed: int
+    adjacent_removed: int
+    standing_removed: int
+    active: int
+
+
+@dataclass
+class SelfCollision:
+    """Self-collision checker of a robot: filtered collision pairs and their distances.
+
+    Args:
+        robot: a registry robot (its collision GeometryModel is copied, not modified).
+        use_srdf: apply the SRDF's disabled pairs when the robot has an SRDF.
+        touch_tol: [m] pairs with a standing distance <= this are disabled.
+
+    Attributes:
+        geom: the GeometryModel holding the active collision pairs.
+        counts: :class:`PairCounts`.
+        standing_touching: [(name_a, name_b, distance [m])] pairs disabled at the standing
+            posture.
+    """
+
+    robot: Robot = field(repr=False)
+    use_srdf: bool = True
+    touch_tol: float = 0.0
+    geom: pin.GeometryModel = field(init=False, repr=False)
+    counts: PairCounts = field(init=False)
+    standing_touching: list[tuple[str, str, float]] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        model = self.robot.model
+        geom = self.robot.geometry_model.copy()
+        geom.removeAllCollisionPairs()
+        geom.addAllCollisionPairs()
+        total = len(geom.collisionPairs)
+
+        srdf_removed = 0
+        if self.use_srdf and self.robot.srdf_path is not None:
+            pin.removeCollisionPairs(model, geom, str(self.robot.srdf_path))
+            srdf_removed = total - len(geom.collisionPairs)
+
+        # adjacent links: same joint or parent/child joints
+        n_before = len(geom.collisionPairs)
+        keep = []
+        for cp in geom.collisionPairs:
+            ja = geom.geometryObjects[cp.first].parentJoint
+            jb = geom.geometryObjects[cp.second].parentJoint
+            if ja == jb or model.parents[ja] == jb or model.parents[jb] == ja:
+                continue
+            keep.append(cp)
+        self._set_pairs(geom, keep)
+        adjacent_removed = n_before - len(geom.collisionPairs)
+
+        # pairs touching at the standing posture
+        self.geom = geom
+        self._gdata = geom.createData()
+        self._data = model.createData()
+        d = self.distances(self.robot.standing_q())
+        self.standing_touching = []
+        keep = []
+        for cp, di in zip(list(geom.collisionPairs), d):
+            if di <= self.touch_tol:
+                self.standing_touching.append((self._name(cp.first), self._name(cp.second), float(di)))
+            else:
+                keep.append(cp)
+        self._set_pairs(geom, keep)
+        self._gdata = geom.createData()
+        self.counts = PairCounts(total, srdf_removed, adjacent_removed, len(self.standing_touching), len(keep))
+
+    # ---------------------------------------------------------------------------------------
+    @staticmethod
+    def _set_pairs(geom: pin.GeometryModel, pairs: list) -> None:
+        pairs = [pin.CollisionPair(cp.first, cp.second) for cp in pairs]
+        geom.removeAllCollisionPairs()
+        for cp in pairs:
+            geom.addCollisionPair(cp)
+
+    def _name(self, i: int) -> str:
+        return self.geom.geometryObjects[i].name
+
+    def pairs(self) -> list[tuple[str, str]]:
+        """Active pairs as (geometry name, geometry name), in the order of :meth:`distances`."""
+        return [(self._name(cp.first), self._name(cp.second)) for cp in self.geom.collisionPairs]
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """(n_pairs,) [m] signed distance of each active pair at configuration ``q`` (nq,)."""
+        q = np.asarray(q, float)
+        if q.shape != (self.robot.model.nq,):
+            raise ValueError(f"q must have shape ({self.robot.model.nq},), got {q.shape}")
+        pin.computeDistances(self.robot.model, self._data, self.geom, self._gdata, q)
+        return np.array([r.min_distance for r in self._gdata.distanceResults], float)
+
+    def min_distance(self, q: np.ndarray) -> tuple[float, tuple[str, str]]:
+        """Smallest signed distance [m] over the active pairs at ``q``, and that pair's names.
+
+        Returns ``(inf, ("", ""))`` when no pair is active.
+        """
+        d = self.distances(q)
+        if d.size == 0:
+            return float("inf"), ("", "")
+        k = int(np.argmin(d))
+        cp = self.geom.collisionPairs[k]
+        return float(d[k]), (self._name(cp.first), self._name(cp.second))
+
+    def __repr__(self) -> str:
+        return f"SelfCollision({self.robot.name!r}, {self.counts})"
+
+    def describe(self) -> str:
+        """Multi-line summary: the pair counts, then the pairs disabled at the standing posture."""
+        c = self.counts
+        lines = [f"{self.robot.name}: {self.geom.ngeoms} collision geometries, {c.total} pairs; "
+                 f"SRDF-removed {c.srdf_removed}, adjacent-removed {c.adjacent_removed}, "
+                 f"standing-removed {c.standing_removed}; active {c.active}"]
+        lines += [f"  disabled: touching at standing posture: {a} - {b} (d = {d * 1e3:.1f} mm)"
+                  for a, b, d in self.standing_touching]
+        return "\n".join(lines)
+
+
+__all__ = ["PairCounts", "SelfCollision"]
