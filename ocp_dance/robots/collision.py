@@ -50,12 +50,29 @@ class PairCounts:
     active: int
 
 
+def _to_convex_hulls(geom: pin.GeometryModel) -> None:
+    """Replace every mesh by its convex hull (conservative: distances can only shrink).
+
+    Mesh-mesh distance queries cost ~0.15 s per Talos configuration; convex hulls (GJK) cost
+    ~1 ms, and the robots' link meshes are nearly convex (Talos standing minimum: 11.85 mm
+    for both).
+    """
+    import coal
+
+    for go in geom.geometryObjects:
+        g = go.geometry
+        if isinstance(g, coal.BVHModelBase):
+            g.buildConvexHull(True, "Qt")
+            go.geometry = g.convex
+
+
 @dataclass
 class SelfCollision:
     """Self-collision checker of a robot: filtered collision pairs and their distances.
 
     Args:
         robot: a registry robot (its collision GeometryModel is copied, not modified).
+        convex: use the convex hull of each mesh (default; ~100x faster, conservative).
         use_srdf: apply the SRDF's disabled pairs when the robot has an SRDF.
         touch_tol: [m] pairs with a standing distance <= this are disabled.
 
@@ -69,6 +86,7 @@ class SelfCollision:
     robot: Robot = field(repr=False)
     use_srdf: bool = True
     touch_tol: float = 0.0
+    convex: bool = True
     geom: pin.GeometryModel = field(init=False, repr=False)
     counts: PairCounts = field(init=False)
     standing_touching: list[tuple[str, str, float]] = field(init=False, repr=False)
@@ -76,6 +94,8 @@ class SelfCollision:
     def __post_init__(self) -> None:
         model = self.robot.model
         geom = self.robot.geometry_model.copy()
+        if self.convex:
+            _to_convex_hulls(geom)
         geom.removeAllCollisionPairs()
         geom.addAllCollisionPairs()
         total = len(geom.collisionPairs)
