@@ -128,6 +128,73 @@ def cmd_synth(args) -> int:
     return 0
 
 
+def cmd_solve(args) -> int:
+    from .baseline.generate import generate, options_from_table
+    from .evaluate import evaluate, format_report
+    from .pipeline import prepare
+    from .problem import load_problem
+
+    prob = load_problem(args.problem)
+    if args.method != "baseline":
+        raise OcpDanceError(f"--method {args.method}: not available yet (the OCP generator is issue 4); use --method baseline")
+    opts = options_from_table(prob.tables.get("baseline", {}), prob.path)
+    out = Path(args.out)
+    t_all = time.perf_counter()
+    prep = prepare(prob, progress=_say)
+    t0 = time.perf_counter()
+    res = generate(prep.robot, prep.tasks, prep.upper_t, prep.upper_q, opts, progress=_say)
+    t_gen = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ev = evaluate(res.motion, res.tasks, prep.robot, mu=opts.mu)
+    t_eval = time.perf_counter() - t0
+    report = dict(res.report)
+    report.update({
+        "problem": str(prob.path), "robot": prep.robot.name, "scale": prep.scale, "dancer_leg_m": prep.dancer_leg_m,
+        "lead_s": prep.lead_s, "recognition": prep.recognition.tasks.counts(),
+        "recognition_warnings": prep.recognition.warnings, "upper_body": {k: v for k, v in prep.upper_report.items() if k != "joints"},
+        "timings_s": {**prep.timings, "generation_s": t_gen, "evaluation_s": t_eval, "total_s": time.perf_counter() - t_all},
+        "evaluation": ev.metrics,
+    })
+    res.motion.stats = report
+    out.mkdir(parents=True, exist_ok=True)
+    _write_atomic(out / "tasks.json", lambda p: res.tasks.save(p))
+    _write_atomic(out / "motion.npz", lambda p: res.motion.save(p))
+    _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=_jsonable) + "\n"))
+    if args.csv:
+        _write_atomic(out / "motion.csv", lambda p: res.motion.save_csv(p))
+    fb, fa = report["faults_before"], report["faults_after"]
+    _say(f"faults before refinement: {sum(fb.values())} {fb}")
+    _say(f"faults after refinement:  {sum(fa.values())} {fa} ({len(report['refinement_log'])} rule firings)")
+    for line in format_report(ev.metrics):
+        _say("  " + line)
+    _say(f"wrote {out / 'motion.npz'}, {out / 'tasks.json'}, {out / 'report.json'} in {report['timings_s']['total_s']:.1f} s")
+    return 0
+
+
+def _jsonable(o):
+    import numpy as np
+
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    if hasattr(o, "__dict__"):
+        return o.__dict__
+    return str(o)
+
+
+def cmd_evaluate(args) -> int:
+    from .evaluate import evaluate_file, format_report
+
+    metrics = evaluate_file(args.motion, tasks_path=args.tasks, collision_stride=args.collision_stride)
+    if args.json:
+        print(json.dumps(metrics, indent=1, default=_jsonable))
+    else:
+        for line in format_report(metrics):
+            _say(line)
+    return 0
+
+
 def cmd_robots(args) -> int:
     from .robots import describe_robots
 
@@ -218,6 +285,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--l-squat", dest="l_squat", type=float, help="[m] (default 0.12)")
     _capture_flags(p)
     p.set_defaults(func=cmd_recognize)
+
+    p = sub.add_parser("solve", help="generate the robot motion of a problem file")
+    p.add_argument("problem", help="problem TOML (see problems/)")
+    p.add_argument("--method", choices=["baseline", "ocp"], default="baseline")
+    p.add_argument("--out", required=True, help="output folder: motion.npz, tasks.json, report.json")
+    p.add_argument("--csv", action="store_true", help="also write motion.csv (t, q)")
+    p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser("evaluate", help="evaluate a motion.npz (the shared evaluator)")
+    p.add_argument("motion", help="motion.npz (tasks.json beside it is used for landing/timing metrics)")
+    p.add_argument("--tasks", help="task JSON (default: tasks.json beside the motion)")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    p.add_argument("--collision-stride", type=int, default=4, help="self-collision every N samples (default 4)")
+    p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("robots", help="list the robots of the registry")
     p.set_defaults(func=cmd_robots)

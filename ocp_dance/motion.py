@@ -117,4 +117,10 @@ def _json_default(o: Any) -> Any:
         return o.item()
     if isinstance(o, np.bool_):
         return bool(o)
+    import dataclasses
+
+    if dataclasses.is_dataclass(o):
+        return dataclasses.asdict(o)
+    if hasattr(o, "__dict__"):
+        return vars(o)
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")

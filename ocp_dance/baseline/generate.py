@@ -12,14 +12,17 @@ regeneration here re-runs the filters over the whole motion; the processors and 
 before the modified STEP give the same result as before. Rules (each firing is logged with
 time, task, fault kind, parameter, old -> new):
 
-(a) hip-yaw joint range: psi_f of the STEP moves toward the feet's mean heading.
+(a) hip-yaw joint range: psi_f of the STEP moves toward the feet's mean heading; (a') hip-yaw
+    over-speed (our addition, same spirit): the STEP turns the foot less.
 (b) reach (knee below theta_s, IK cannot reach, other leg-joint range) and (e) knee velocity:
     r_f moves toward the swing foot's start position; before a mid-point's t1, r1 moves
     toward the midpoint of the start and finish positions.
 (c) leg-leg self-collision while both feet are down: the landing yaw of the last STEP turns
     outward (toe-out).
-(d) leg-leg self-collision during a STEP: r_f and the landing yaw rotate about the swing
-    foot's start position, away from the support foot.
+(d) leg-leg self-collision during a STEP: r_f rotates about the swing foot's start position,
+    away from the support foot (r1 and R1 when the collision comes before the mid-point; when
+    the rotation gains less than 5 mm sideways, r_f moves 1.5 cm sideways). The paper also rotates R_f; we keep R_f,
+    because in turning steps that swept the heel into the support foot.
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ class BaselineOptions:
     zmp_boundary: str = "zero"  # tridiagonal boundary of the ZMP filter
     yaw_filter: bool = True  # yaw-moment compensation on the torso yaw (single support)
     mu: float = 0.5  # floor friction coefficient (yaw-moment limit)
+    yaw_smooth: float = 5.0  # yaw filter: weight of torso-yaw acceleration changes between frames
     refine: bool = True  # skill refinement rules
     max_rounds: int = 12  # regenerations at most
     max_firings_per_task: int = 12  # rule firings per task at most
@@ -306,6 +310,14 @@ class Refiner:
         o = self.opts
         kind = f.kind
         hip_yaw = f.joint is not None and f.joint == self.checker.hip_yaw.get(f.side or "", None)
+        if kind == "joint_velocity" and hip_yaw:
+            # (a') hip-yaw over-speed: the foot turns less during this STEP (yaw_f toward the start yaw)
+            old = st.yaw_f
+            d = float(wrap(start[2] - old))
+            if abs(d) < 1e-6:
+                return None
+            st.yaw_f = old + math.copysign(min(abs(d), o.yaw_step), d)
+            return {"rule": "a'", "parameter": "yaw_f", "old": old, "new": st.yaw_f}
         if kind == "joint_range" and hip_yaw:
             # (a) psi_f toward the feet's mean heading on Sigma_s (the support foot is at yaw 0)
             target = 0.5 * st.yaw_f
@@ -334,13 +346,33 @@ class Refiner:
                 old = st.yaw_f
                 st.yaw_f = old + away * o.yaw_step
                 return {"rule": "c", "parameter": "yaw_f", "old": old, "new": st.yaw_f}
-            # (d) during the step: rotate r_f and R_f about the start, away from the support foot
             c, s = math.cos(away * o.yaw_step), math.sin(away * o.yaw_step)
+            if st.mid is not None and f.t < st.mid.t1:
+                # (d) on the way to the mid-point: rotate r1 and R1 about the start instead
+                d = np.asarray(st.mid.r1[:2]) - np.asarray(start[:2])
+                old = list(st.mid.r1)
+                xy = np.asarray(start[:2]) + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+                rpy = list(st.mid.rpy1)
+                rpy[2] += away * o.yaw_step
+                st.mid = MidPoint(st.mid.t1, [float(xy[0]), float(xy[1]), old[2]], rpy)
+                return {"rule": "d", "parameter": "r1, R1", "old": old, "new": list(st.mid.r1)}
+            # (d) during the step: rotate r_f about the start so that it moves away from the
+            # support foot (the direction of rotation that increases away * y on Sigma_s); when
+            # that gains less than 5 mm sideways (short or sideways steps), shift 1.5 cm sideways.
             d = np.asarray(st.r_f) - np.asarray(start[:2])
-            old = (list(st.r_f), st.yaw_f)
-            st.r_f = (np.asarray(start[:2]) + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])).tolist()
-            st.yaw_f = st.yaw_f + away * o.yaw_step
-            return {"rule": "d", "parameter": "r_f, yaw_f", "old": old, "new": (st.r_f, st.yaw_f)}
+            old = list(st.r_f)
+            best = None
+            for sign in (1.0, -1.0):
+                cc, ss = math.cos(sign * o.yaw_step), math.sin(sign * o.yaw_step)
+                cand = np.asarray(start[:2]) + np.array([cc * d[0] - ss * d[1], ss * d[0] + cc * d[1]])
+                gain = away * (cand[1] - old[1])
+                if best is None or gain > best[0]:
+                    best = (gain, cand)
+            if best[0] < 0.005:
+                st.r_f = [old[0], old[1] + away * 0.015]
+            else:
+                st.r_f = best[1].tolist()
+            return {"rule": "d", "parameter": "r_f", "old": old, "new": st.r_f}
         return None
 
 
@@ -397,7 +429,19 @@ def generate(robot, seq: TaskSequence, upper_t: np.ndarray | None = None, upper_
             except ImportError:  # pragma: no cover
                 yaw_compensation = None
             if yaw_compensation is not None:
-                Q, yaw_report = yaw_compensation(robot, Q, dt, gp.traj.contact, mu=opts.mu)
+                Qy, yaw_report = yaw_compensation(robot, Q, dt, gp.traj.contact, mu=opts.mu,
+                                                  weight_smooth=opts.yaw_smooth)
+                if not np.array_equal(Qy, Q):
+                    # the torso-yaw change moves the ZMP too: one more ZMP filter pass on the
+                    # compensated torso (both filters are in the paper's generation loop)
+                    j = robot.torso_yaw_q
+                    gp.Q0[:, j] = Qy[:, j]
+                    waist2, hist2 = compensate(gp.zmp_ref, gp.compute_zmp, waist, dt, max_iter=opts.zmp_max_iter,
+                                               tol=opts.zmp_tol, boundary=opts.zmp_boundary)
+                    if not np.array_equal(gp.last[0], waist2):
+                        gp.solve(waist2)
+                    _, Q, infos = gp.last
+                    hist = hist + [(h[0] + len(hist), h[1], h[2]) for h in hist2]
         t2 = time.perf_counter()
         faults = checker.check(Q, infos, dt, t)
         t3 = time.perf_counter()
@@ -453,3 +497,31 @@ def _feet_moved(robot, Q, gp) -> float:
             p = robot.sole_placement(Q[k], s, data).translation
             worst = max(worst, float(np.linalg.norm(p - gp.feet[k][s].translation)))
     return worst
+
+
+def options_from_table(table: dict, source) -> BaselineOptions:
+    """Parse a problem's ``[baseline]`` table into :class:`BaselineOptions` (one-line errors)."""
+    from dataclasses import fields
+
+    from ..errors import ProblemDefinitionError
+
+    known = {f.name: f for f in fields(BaselineOptions)}
+    bad = sorted(set(table) - set(known))
+    if bad:
+        raise ProblemDefinitionError(source, "baseline." + ", ".join(bad), f"unknown key(s); known: {', '.join(sorted(known))}")
+    values = {}
+    defaults = BaselineOptions()
+    for k, v in table.items():
+        ref = getattr(defaults, k)
+        if isinstance(ref, bool):
+            ok = isinstance(v, bool)
+        elif isinstance(ref, int):
+            ok = isinstance(v, int) and not isinstance(v, bool) and v >= 0
+        elif isinstance(ref, float):
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0
+        else:
+            ok = isinstance(v, str)
+        if not ok:
+            raise ProblemDefinitionError(source, f"baseline.{k}", f"expected a {type(ref).__name__} like {ref!r}, got {v!r}")
+        values[k] = float(v) if isinstance(ref, float) else v
+    return BaselineOptions(**values)

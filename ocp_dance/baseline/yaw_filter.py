@@ -20,6 +20,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -220,7 +222,7 @@ def _solve_scalar_qp(p: float, c: float, G: np.ndarray, h: np.ndarray, lb: float
 def yaw_compensation(robot, Q: np.ndarray, dt: float, contact: np.ndarray, mu: float = 0.5,
                      margin: float = 0.8, weight_smooth: float = 0.1, recovery_p: float = 100.0,
                      recovery_d: float = 20.0, qp_solver: str = "proxsuite",
-                     sqp_iterations: int = 3) -> tuple[np.ndarray, YawReport]:
+                     sqp_iterations: int = 3, accel_max: float = 30.0) -> tuple[np.ndarray, YawReport]:
     """Tamiya-style yaw-moment compensation with the torso-yaw joint only (paper §5.6).
 
     Only ``Q[:, robot.torso_yaw_q]`` is changed: ``theta_out = theta_in + delta``. The
@@ -273,6 +275,9 @@ def yaw_compensation(robot, Q: np.ndarray, dt: float, contact: np.ndarray, mu: f
         recovery_p: [1/s^2] recovery stiffness; recovery_d: [1/s] recovery damping.
         qp_solver: qpsolvers solver name ("proxsuite" means qpsolvers' "proxqp").
         sqp_iterations: re-linearisations of the moment constraint per frame.
+        accel_max: [rad/s^2] bound on the deviation acceleration u. The torso also keeps a
+            braking distance to its position limits (it can stop with accel_max / 2), so it
+            never has to stop in one frame at a limit (a one-frame stop made ZMP spikes).
 
     Returns:
         Q_out (N, nq), report (:class:`YawReport`).
@@ -309,11 +314,20 @@ def yaw_compensation(robot, Q: np.ndarray, dt: float, contact: np.ndarray, mu: f
         # bounds on u from theta_{k+1} = theta_in,{k+1} + 2 d_k - d_km + u dt^2
         base_next = theta[k + 1] + 2 * d_k - d_km
         th_k = theta[k] + d_k
-        nlo = max(lo, th_k - vmax * dt)
-        nhi = min(hi, th_k + vmax * dt)
+        a_b = 0.5 * accel_max
+        v_up = min(vmax, math.sqrt(2 * a_b * max(hi - th_k, 0.0)))
+        v_dn = min(vmax, math.sqrt(2 * a_b * max(th_k - lo, 0.0)))
+        nlo = max(lo, th_k - v_dn * dt)
+        nhi = min(hi, th_k + v_up * dt)
         if nlo > nhi:  # only by round-off: theta_k is within [lo, hi]
             nlo = nhi = float(np.clip(th_k, lo, hi))
         ulo, uhi = (nlo - base_next) / dt**2, (nhi - base_next) / dt**2
+        # acceleration bound, unless the position/velocity bounds need more
+        ulo, uhi = max(ulo, -accel_max), min(uhi, accel_max)
+        if ulo > uhi:
+            ulo, uhi = (nlo - base_next) / dt**2, (nhi - base_next) / dt**2
+            mid = float(np.clip(0.0, ulo, uhi))
+            ulo = uhi = mid
         w = weight_smooth
         u_free = (u_rec + w * u_prev) / (1 + w)
         if d_k == 0.0 and d_km == 0.0 and u_prev == 0.0:

@@ -1,0 +1,131 @@
+"""From a problem file to the inputs of the generators, shared by every method.
+
+``prepare(problem)`` loads the capture, recognizes the tasks, loads the robot, scales and
+shifts the task sequence into the robot's space and time base, and retargets the upper body
+(blended from and back to the standing posture over the lead-in and lead-out). Both methods
+start from the same :class:`Prepared`, so the comparison is fair.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .errors import ProblemDefinitionError
+from .mocap.capture import Capture
+from .problem import Problem
+from .tasks.model import TaskSequence
+
+
+@dataclass
+class Prepared:
+    """Everything a generator needs, plus what it came from."""
+
+    problem: Problem
+    capture: Capture
+    recognition: Any  # tasks.recognize.Recognition
+    robot: Any
+    scale: float
+    dancer_leg_m: float
+    lead_s: float
+    tasks: TaskSequence  # robot space, motion time base
+    upper_t: np.ndarray  # (M,) [s] motion time base
+    upper_q: np.ndarray  # (M, n_upper) [rad] in robot.upper_body_joints order
+    upper_report: dict = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+
+def load_problem_capture(problem: Problem) -> tuple[Capture, TaskSequence | None]:
+    """The problem's capture (synthetic or file), windowed to start_s/end_s."""
+    from .mocap import load_capture
+    from .mocap.synth import synthesize
+
+    truth = None
+    if problem.capture == "synthetic":
+        cap, truth = synthesize(seed=problem.seed)
+    else:
+        cap = load_capture(problem.capture, rate_hz=problem.rate_hz, units=problem.units, skeleton=problem.skeleton)
+    if problem.start_s is not None or problem.end_s is not None:
+        cap = cap.window(problem.start_s, problem.end_s)
+    return cap, truth
+
+
+def prepare(problem: Problem, progress=None) -> Prepared:
+    """Capture -> recognition -> robot-space task sequence and retargeted upper body."""
+    from .mocap.markers import resolve_markers
+    from .retarget.limits import limit_velocity
+    from .retarget.upper_body import retarget_upper_body
+    from .robots import load_robot
+    from .robots.registry import ExecutionParams, RobotConfigError
+    from .scale import dancer_leg_length, robot_sequence
+    from .tasks.recognize import recognize
+
+    say = progress or (lambda s: None)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    robot = load_robot(problem.robot)
+    ex = dict(problem.tables.get("execution", {}))
+    scale_override = ex.pop("scale", None)
+    lead_s = ex.pop("lead_s", 1.0)
+    for key, v in (("scale", scale_override), ("lead_s", lead_s)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or v <= 0):
+            raise ProblemDefinitionError(problem.path, f"execution.{key}", f"expected a positive number, got {v!r}")
+    if ex:
+        try:
+            params = ExecutionParams.from_table(ex, problem.path, "execution", base=robot.execution)
+        except RobotConfigError as e:
+            raise ProblemDefinitionError(problem.path, e.field, e.expected) from None
+        import dataclasses
+
+        robot = dataclasses.replace(robot, execution=params, _standing={}, _data=None)
+    timings["robot_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    cap, _ = load_problem_capture(problem)
+    timings["capture_s"] = time.perf_counter() - t0
+    say(f"capture: {cap.source} ({cap.duration:.1f} s at {cap.rate_hz:g} Hz)")
+    t0 = time.perf_counter()
+    rec = recognize(cap, problem.thresholds, problem.markers)
+    timings["recognition_s"] = time.perf_counter() - t0
+    c = rec.tasks.counts()
+    say(f"recognition: {c['STEP']} STEPs ({c['STEP_mid']} with mid-point), {c['SQUAT']} SQUATs")
+    mm = resolve_markers(cap, problem.markers)
+    leg = dancer_leg_length(cap, mm, rec.floor_z)
+    scale = float(scale_override) if scale_override is not None else robot.leg_length / leg
+    seq = robot_sequence(rec.tasks, robot, scale, float(lead_s))
+    say(f"robot {robot.name}: scale {scale:.3f} (robot leg {robot.leg_length:.3f} m / dancer leg {leg:.3f} m)")
+
+    t0 = time.perf_counter()
+    ub = retarget_upper_body(cap, robot, problem.markers)
+    ut, uq = _blend_lead(robot, ub.t + float(lead_s), ub.q, float(lead_s), max(x.tf for x in seq.tasks), robot.execution.dt)
+    # the blends must also respect the speed limits
+    vmax = robot.v_max[np.asarray(robot.upper_body_v) - 6] * 0.9
+    lo = robot.q_lower[np.asarray(robot.upper_body_q) - 7]
+    hi = robot.q_upper[np.asarray(robot.upper_body_q) - 7]
+    for j in range(uq.shape[1]):
+        uq[:, j] = limit_velocity(uq[:, j], robot.execution.dt, float(vmax[j]), float(lo[j]), float(hi[j]))
+    timings["retarget_s"] = time.perf_counter() - t0
+    return Prepared(problem, cap, rec, robot, scale, leg, float(lead_s), seq, ut, uq, ub.report, timings)
+
+
+def _blend_lead(robot, t: np.ndarray, q: np.ndarray, lead: float, end: float, dt: float):
+    """Resample onto the motion grid [0, end] and blend from/to the standing upper body."""
+    stand = robot.standing_q()[np.asarray(robot.upper_body_q)]
+    tm = np.arange(0.0, end + 0.5 * dt, dt)
+    out = np.column_stack([np.interp(tm, t, q[:, j]) for j in range(q.shape[1])])
+    first, last = out[np.searchsorted(tm, t[0])], out[min(len(tm) - 1, np.searchsorted(tm, t[-1]))]
+    s_in = np.clip(tm / max(t[0], 1e-9), 0, 1)
+    w = 3 * s_in**2 - 2 * s_in**3
+    pre = tm < t[0]
+    out[pre] = stand + (first - stand) * w[pre, None]
+    t_end = t[-1]
+    s_out = np.clip((tm - t_end) / max(end - t_end, 1e-9), 0, 1)
+    w = 3 * s_out**2 - 2 * s_out**3
+    post = tm > t_end
+    out[post] = last + (stand - last) * w[post, None]
+    return tm, out
