@@ -145,7 +145,7 @@ def cmd_solve(args) -> int:
     res = generate(prep.robot, prep.tasks, prep.upper_t, prep.upper_q, opts, progress=_say)
     t_gen = time.perf_counter() - t0
     t0 = time.perf_counter()
-    ev = evaluate(res.motion, res.tasks, prep.robot, mu=opts.mu)
+    ev = evaluate(res.motion, prep.tasks, prep.robot, mu=opts.mu)
     t_eval = time.perf_counter() - t0
     report = dict(res.report)
     report.update({
@@ -157,7 +157,8 @@ def cmd_solve(args) -> int:
     })
     res.motion.stats = report
     out.mkdir(parents=True, exist_ok=True)
-    _write_atomic(out / "tasks.json", lambda p: res.tasks.save(p))
+    _write_atomic(out / "tasks.json", lambda p: prep.tasks.save(p))  # the dancer's, robot space
+    _write_atomic(out / "tasks_refined.json", lambda p: res.tasks.save(p))  # after skill refinement
     _write_atomic(out / "motion.npz", lambda p: res.motion.save(p))
     _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=_jsonable) + "\n"))
     if args.csv:
@@ -167,7 +168,8 @@ def cmd_solve(args) -> int:
     _say(f"faults after refinement:  {sum(fa.values())} {fa} ({len(report['refinement_log'])} rule firings)")
     for line in format_report(ev.metrics):
         _say("  " + line)
-    _say(f"wrote {out / 'motion.npz'}, {out / 'tasks.json'}, {out / 'report.json'} in {report['timings_s']['total_s']:.1f} s")
+    _say(f"wrote {out / 'motion.npz'}, {out / 'tasks.json'} (dancer's tasks, robot space), {out / 'tasks_refined.json'}, "
+         f"{out / 'report.json'} in {report['timings_s']['total_s']:.1f} s")
     return 0
 
 

@@ -71,7 +71,7 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     robot = load_robot(problem.robot)
     ex = dict(problem.tables.get("execution", {}))
     scale_override = ex.pop("scale", None)
-    lead_s = ex.pop("lead_s", 1.0)
+    lead_s = ex.pop("lead_s", 1.5)
     for key, v in (("scale", scale_override), ("lead_s", lead_s)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or v <= 0):
             raise ProblemDefinitionError(problem.path, f"execution.{key}", f"expected a positive number, got {v!r}")
@@ -119,12 +119,14 @@ def _blend_lead(robot, t: np.ndarray, q: np.ndarray, lead: float, end: float, dt
     tm = np.arange(0.0, end + 0.5 * dt, dt)
     out = np.column_stack([np.interp(tm, t, q[:, j]) for j in range(q.shape[1])])
     first, last = out[np.searchsorted(tm, t[0])], out[min(len(tm) - 1, np.searchsorted(tm, t[-1]))]
-    s_in = np.clip(tm / max(t[0], 1e-9), 0, 1)
+    # still for all but the last `blend` seconds of the lead-in (and the first of the lead-out)
+    blend = max(0.3, min(0.5, lead - 1.0))
+    s_in = np.clip((tm - (t[0] - blend)) / blend, 0, 1)
     w = 3 * s_in**2 - 2 * s_in**3
     pre = tm < t[0]
     out[pre] = stand + (first - stand) * w[pre, None]
     t_end = t[-1]
-    s_out = np.clip((tm - t_end) / max(end - t_end, 1e-9), 0, 1)
+    s_out = np.clip((tm - t_end) / blend, 0, 1)
     w = 3 * s_out**2 - 2 * s_out**3
     post = tm > t_end
     out[post] = last + (stand - last) * w[post, None]

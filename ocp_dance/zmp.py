@@ -104,7 +104,7 @@ def zmp_from_momentum_rate(com: np.ndarray, dP: np.ndarray, dL_G: np.ndarray, ma
 
 
 def multibody_zmp(model: pin.Model, Q: np.ndarray, dt: float,
-                  data: pin.Data | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  data: pin.Data | None = None, undefined: str = "raise") -> tuple[np.ndarray, np.ndarray]:
     """Whole-body ZMP on the floor z = 0 of a configuration trajectory.
 
     Args:
@@ -112,6 +112,8 @@ def multibody_zmp(model: pin.Model, Q: np.ndarray, dt: float,
         Q: (N, nq) configurations sampled every ``dt`` (N >= 3).
         dt: [s] sample period.
         data: Pinocchio data to use (default: a fresh one).
+        undefined: ``"raise"`` (default) or ``"nan"``: what a sample with a non-positive
+            vertical contact force gives (the generators' filters use ``"nan"``).
 
     Returns:
         zmp: (N, 2) [m] world (x, y) of the ZMP; com: (N, 3) [m] world CoM.
@@ -132,7 +134,12 @@ def multibody_zmp(model: pin.Model, Q: np.ndarray, dt: float,
     for k in range(Q.shape[0]):
         dh = pin.computeCentroidalMomentumTimeVariation(model, data, Q[k], V[k], A[k])
         com[k] = data.com[0]
-        zmp[k] = zmp_from_momentum_rate(com[k], dh.linear, dh.angular, m, g)
+        try:
+            zmp[k] = zmp_from_momentum_rate(com[k], dh.linear, dh.angular, m, g)
+        except ValueError:
+            if undefined != "nan":
+                raise
+            zmp[k] = np.nan
     return zmp, com
 
 

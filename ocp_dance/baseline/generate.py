@@ -21,8 +21,8 @@ time, task, fault kind, parameter, old -> new):
     outward (toe-out).
 (d) leg-leg self-collision during a STEP: r_f rotates about the swing foot's start position,
     away from the support foot (r1 and R1 when the collision comes before the mid-point; when
-    the rotation gains less than 5 mm sideways, r_f moves 1.5 cm sideways). The paper also rotates R_f; we keep R_f,
-    because in turning steps that swept the heel into the support foot.
+    the rotation gains less than 5 mm sideways, r_f moves 1.5 cm sideways), and R_f turns
+    toward the support foot's heading, so that the swing foot's inner toe or heel moves away.
 """
 
 from __future__ import annotations
@@ -118,15 +118,20 @@ class _Pass:
         self.feet = []
         for k in range(n):
             self.feet.append({s: pin.SE3(_rot(self.traj.sole_rpy[s][k]), self.traj.sole_pos[s][k]) for s in SIDES})
-        self.root_offset = self._root_offset()
+        # Initial waist trajectory (eq. 10) for the root: the paper's waist point is where the
+        # CoM should be; shift by the standing posture's root-to-CoM offset so the lead-in
+        # starts balanced and the ZMP filter leaves it still.
+        off = self._com_offset()
+        c, s_ = np.cos(self.traj.waist_yaw), np.sin(self.traj.waist_yaw)
+        self.waist0 = self.traj.waist_xy - np.column_stack([c * off[0] - s_ * off[1], s_ * off[0] + c * off[1]])
         self.last = None
 
-    def _root_offset(self) -> np.ndarray:
-        """Root position relative to the waist point in the standing posture's root frame.
-
-        The waist (task) position is the root's; kept for robots whose root is elsewhere.
-        """
-        return np.zeros(3)
+    def _com_offset(self) -> np.ndarray:
+        """(2,) [m] CoM minus root, horizontal, in the root frame, in the standing posture."""
+        q = self.robot.standing_q()
+        data = self.robot.model.createData()
+        com = pin.centerOfMass(self.robot.model, data, q)
+        return (com - q[:3])[:2]
 
     def bases(self, waist_xy: np.ndarray) -> list[pin.SE3]:
         out = []
@@ -143,11 +148,11 @@ class _Pass:
 
     def compute_zmp(self, waist_xy: np.ndarray):
         Q, _ = self.solve(waist_xy)
-        return multibody_zmp(self.robot.model, Q, self.dt)
+        return multibody_zmp(self.robot.model, Q, self.dt, undefined="nan")
 
     def run(self):
         waist, hist = compensate(
-            self.zmp_ref, self.compute_zmp, self.traj.waist_xy, self.dt,
+            self.zmp_ref, self.compute_zmp, self.waist0, self.dt,
             max_iter=self.opts.zmp_max_iter, tol=self.opts.zmp_tol, boundary=self.opts.zmp_boundary,
         )
         if self.last is None or not np.array_equal(self.last[0], waist):
@@ -283,7 +288,9 @@ class Refiner:
         seq = copy.deepcopy(seq)
         done: set[int] = set()
         changed = False
-        for f in faults:
+        # per STEP the earliest fault decides the rule, a speed fault only when nothing else is wrong
+        # (an over-stretched leg also moves fast: the reach rule is the one to apply)
+        for f in sorted(faults, key=lambda f: (f.kind == "joint_velocity", f.k)):
             if f.kind in ("upper_body", "self_collision_leg_body"):  # no leg-task rule applies
                 continue
             hit = self._step_at(seq, f.t, f.side)
@@ -372,7 +379,12 @@ class Refiner:
                 st.r_f = [old[0], old[1] + away * 0.015]
             else:
                 st.r_f = best[1].tolist()
-            return {"rule": "d", "parameter": "r_f", "old": old, "new": st.r_f}
+            # ... and R_f turns toward the support foot's heading (the swing foot's inner toe or
+            # heel moves away from the support foot)
+            old_yaw = st.yaw_f
+            if abs(old_yaw) > 1e-6:
+                st.yaw_f = old_yaw - math.copysign(min(abs(old_yaw), o.yaw_step), old_yaw)
+            return {"rule": "d", "parameter": "r_f, yaw_f", "old": (old, old_yaw), "new": (st.r_f, st.yaw_f)}
         return None
 
 

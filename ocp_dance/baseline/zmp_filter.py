@@ -149,6 +149,8 @@ def compensate(zmp_desired: np.ndarray,
         zmp, com = compute_zmp(waist)
         err = desired - np.asarray(zmp, dtype=float)
         en = np.linalg.norm(err[sl], axis=1)
+        en = en[np.isfinite(en)]  # samples whose ZMP is undefined (no contact force) are skipped
+        err = np.nan_to_num(err, nan=0.0)
         history.append((it, float(en.max()) if en.size else 0.0,
                         float(np.sqrt(np.mean(en**2))) if en.size else 0.0))
         if history[-1][1] < tol or it == max_iter:
