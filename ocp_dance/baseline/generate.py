@@ -59,8 +59,8 @@ class BaselineOptions:
     mu: float = 0.5  # floor friction coefficient (yaw-moment limit)
     yaw_smooth: float = 5.0  # yaw filter: weight of torso-yaw acceleration changes between frames
     refine: bool = True  # skill refinement rules
-    max_rounds: int = 12  # regenerations at most
-    max_firings_per_task: int = 12  # rule firings per task at most
+    max_rounds: int = 20  # regenerations at most
+    max_firings_per_task: int = 20  # rule firings per task at most
     collision_stride: int = 4  # self-collision checked every N output samples
     collision_margin: float = 0.0  # [m] distances below this are faults
     reach_tol: float = 1e-4  # [m] IK residual above which a foot is unreachable
