@@ -109,8 +109,17 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     hi = robot.q_upper[np.asarray(robot.upper_body_q) - 7]
     for j in range(uq.shape[1]):
         uq[:, j] = limit_velocity(uq[:, j], robot.execution.dt, float(vmax[j]), float(lo[j]), float(hi[j]))
+    # arms kept clear of the body (the paper's upper-body adaptation has no collision step;
+    # without it the baseline's leg rules cannot remove arm-body collisions)
+    from .retarget.avoid import avoid_arm_collisions
+
+    uq, avoid = avoid_arm_collisions(robot, ut, uq)
+    report = dict(ub.report)
+    report["arm_collision_avoidance"] = {side: vars(r) for side, r in avoid.sides.items()}
+    say("upper body: " + "; ".join(f"{side} arm collisions {r.frames_before} -> {r.frames_after} frames, "
+                                     f"abduction up to {r.max_abduction:.2f} rad" for side, r in avoid.sides.items()))
     timings["retarget_s"] = time.perf_counter() - t0
-    return Prepared(problem, cap, rec, robot, scale, leg, float(lead_s), seq, ut, uq, ub.report, timings)
+    return Prepared(problem, cap, rec, robot, scale, leg, float(lead_s), seq, ut, uq, report, timings)
 
 
 def _blend_lead(robot, t: np.ndarray, q: np.ndarray, lead: float, end: float, dt: float):
