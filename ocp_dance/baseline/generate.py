@@ -467,6 +467,19 @@ def generate(robot, seq: TaskSequence, upper_t: np.ndarray | None = None, upper_
         if not opts.refine or not faults:
             break
         nxt, changed = refiner.apply(cur, faults, _starts(cur))
+        arm_faults = [f for f in faults if f.kind in ("upper_body", "self_collision_leg_body")]
+        if arm_faults and uq is not None:
+            # our addition (the paper has no rule for the arms): abduct the arm where it meets
+            # the body in the generated motion, as the retargeting does for the standing legs
+            from ..retarget.avoid import avoid_arm_collisions
+
+            uq_new, arep = avoid_arm_collisions(robot, t, uq, checker=checker.self_collision, body_q=Q)
+            if not np.array_equal(uq_new, uq):
+                uq = uq_new
+                changed = True
+                refiner.log.append({"rule": "arm", "parameter": "shoulder roll", "time_s": round(arm_faults[0].t, 4),
+                                    "fault": arm_faults[0].kind, "detail": arm_faults[0].detail,
+                                    "new": {s_: float(r.max_abduction) for s_, r in arep.sides.items()}})
         if not changed or rnd == opts.max_rounds:
             break
         cur = nxt

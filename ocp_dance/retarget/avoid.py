@@ -129,7 +129,8 @@ def _shoulder_roll(robot: Robot, side: str) -> str | None:
 def avoid_arm_collisions(robot: Robot, t: np.ndarray, upper_q: np.ndarray, margin: float = 0.01,
                          stride: int = 2, max_iter: int = 12, step: float = 0.05, pad: float = 0.25,
                          vmax_fraction: float = 0.9,
-                         checker: SelfCollision | None = None) -> tuple[np.ndarray, AvoidReport]:
+                         checker: SelfCollision | None = None,
+                         body_q: np.ndarray | None = None) -> tuple[np.ndarray, AvoidReport]:
     """Abduct the arms where they come closer than ``margin`` to the rest of the robot.
 
     Args:
@@ -143,6 +144,8 @@ def avoid_arm_collisions(robot: Robot, t: np.ndarray, upper_q: np.ndarray, margi
         pad: [s] taper of each bump beyond its run.
         vmax_fraction: the speed cap is ``vmax_fraction * v_max`` of the joint.
         checker: a :class:`SelfCollision` of ``robot`` to reuse (built when None).
+        body_q: (N, nq) configurations whose base and legs are used per frame (a generated
+            motion); None = the standing posture.
     Returns:
         ``(upper_q_out, report)``: (N, J) new array (only the shoulder-roll columns change)
         and an :class:`AvoidReport`.
@@ -186,6 +189,8 @@ def avoid_arm_collisions(robot: Robot, t: np.ndarray, upper_q: np.ndarray, margi
     def check(frames: np.ndarray) -> None:
         q = q0.copy()
         for k in frames:
+            if body_q is not None:
+                q = np.array(body_q[k], float)
             q[robot.upper_body_q] = uq[k]
             d = sc.distances(q)
             for s, info in sides.items():
