@@ -117,3 +117,20 @@ def test_bad_problem_file(tmp_path, capsys, text, needle):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and needle in err[0], err
     assert not (tmp_path / "o").exists()
+
+
+def test_solve_real_capture_window_and_evaluate(mocap_dir, tmp_path, capsys):
+    """A real capture (3 s of the CMU Charleston) runs through solve, and `evaluate --json`
+    re-computes the same metrics from the files alone."""
+    prob = tmp_path / "p.toml"
+    prob.write_text(f'capture = "{mocap_dir / "cmu_93_charleston_a.amc"}"\nrate_hz = 60.0\nrobot = "g1"\n'
+                    'start_s = 1.0\nend_s = 4.0\n[baseline]\nmax_rounds = 4\n')
+    out = tmp_path / "out"
+    assert main(["solve", str(prob), "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(out / "motion.npz"), "--json", "--collision-stride", "20"]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    rep = json.loads((out / "report.json").read_text())
+    for key in ("zmp_margin_min_m", "joint_pos_violations", "support_slip_max_m", "landing_err_max_m"):
+        assert metrics[key] == pytest.approx(rep["evaluation"][key], abs=1e-5), key  # tasks.json keeps 6 decimals
+    assert rep["recognition"]["STEP"] >= 3
