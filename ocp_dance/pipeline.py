@@ -8,7 +8,6 @@ start from the same :class:`Prepared`, so the comparison is fair.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any

@@ -30,7 +30,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -39,10 +39,10 @@ import pinocchio as pin
 from ..motion import Motion
 from ..robots.leg_ik import solve_legs_trajectory
 from ..robots.stance import joint_axis
-from ..tasks.model import MidPoint, Stand, Step, TaskSequence
+from ..tasks.model import MidPoint, Step, TaskSequence
 from ..zmp import multibody_zmp
 from .desired_zmp import desired_zmp
-from .processors import compose, relative, task_trajectories, wrap
+from .processors import relative, task_trajectories, wrap
 from .zmp_filter import compensate
 
 SIDES = ("left", "right")
@@ -93,12 +93,6 @@ class GenerationResult:
 # ---------------------------------------------------------------------------------------------
 def _rot(rpy) -> np.ndarray:
     return pin.rpy.rpyToMatrix(float(rpy[0]), float(rpy[1]), float(rpy[2]))
-
-
-def _base_q(robot, upper) -> np.ndarray:
-    """(N, nq) warm starts: standing legs, the retargeted upper body per frame."""
-    q0 = robot.standing_q()
-    return np.tile(q0, (upper.shape[0], 1)) if upper is not None else q0
 
 
 class _Pass:
@@ -417,7 +411,6 @@ def generate(robot, seq: TaskSequence, upper_t: np.ndarray | None = None, upper_
         progress: callable(str) for progress lines, or None.
     """
     say = progress or (lambda s: None)
-    timings: dict[str, float] = {}
     dt = robot.execution.dt
     end = max(x.tf for x in seq.tasks)
     t = np.arange(0.0, end + 0.5 * dt, dt)
