@@ -40,6 +40,7 @@ from ..motion import Motion
 from ..robots.leg_ik import solve_legs_trajectory
 from ..robots.stance import joint_axis
 from ..tasks.model import MidPoint, Step, TaskSequence
+from ..util import true_runs
 from ..zmp import multibody_zmp
 from .desired_zmp import desired_zmp
 from .processors import relative, task_trajectories, wrap
@@ -249,9 +250,7 @@ class FaultChecker:
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    m = np.concatenate([[False], mask, [False]]).astype(int)
-    d = np.diff(m)
-    return list(zip(np.flatnonzero(d == 1).tolist(), (np.flatnonzero(d == -1) - 1).tolist()))
+    return true_runs(mask, inclusive=True)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..errors import CaptureError
 from .capture import Capture
+from ..util import true_runs
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -216,8 +217,7 @@ def resolve_markers(capture: Capture, preset: str | None = None) -> MarkerMap:
 
 def _runs(missing: np.ndarray) -> list[tuple[int, int]]:
     """``[start, stop)`` index runs where ``missing`` (N,) is True."""
-    d = np.diff(np.concatenate([[0], missing.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+    return true_runs(missing)
 
 
 def fill_gaps(capture: Capture, names: list[str], max_gap_s: float = 0.25) -> list[str]:

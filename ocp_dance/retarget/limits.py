@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
+from ..util import true_runs
 
 #: Default reference band of :func:`limit_range`, as a fraction of the (margin-reduced) range.
 BAND_FRACTION = 0.1
@@ -27,8 +28,7 @@ BAND_FRACTION = 0.1
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """``[start, stop)`` index runs where the boolean ``mask`` (N,) is True."""
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+    return true_runs(mask)
 
 
 def limit_range(x: np.ndarray, lo: float, hi: float, margin: float = 0.0,

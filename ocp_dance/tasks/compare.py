@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from .model import TaskSequence
+from ..util import wrap_angle
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
+_wrap = wrap_angle
 
 
 def compare_to_truth(rec: TaskSequence, truth: TaskSequence, match_tol_s: float = 0.2) -> dict:

@@ -41,6 +41,7 @@ from ..errors import CaptureError
 from ..interp import fn
 from ..mocap.capture import Capture
 from .model import MidPoint, Squat, Stand, Step, TaskSequence
+from ..util import true_runs, wrap_angle
 
 SIDES = ("left", "right")
 
@@ -116,8 +117,7 @@ def _savgol(x: np.ndarray, window_s: float, rate: float, deriv: int = 0) -> np.n
     return savgol_filter(x, w, order, deriv=deriv, delta=1.0 / rate, axis=0, mode="interp")
 
 
-def _wrap(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+_wrap = wrap_angle
 
 
 def _heading(v: np.ndarray) -> np.ndarray:
@@ -126,10 +126,7 @@ def _heading(v: np.ndarray) -> np.ndarray:
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """Maximal runs [i, j] (inclusive) where mask is True."""
-    m = np.concatenate([[False], mask, [False]]).astype(int)
-    d = np.diff(m)
-    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
-    return list(zip(starts.tolist(), ends.tolist()))
+    return true_runs(mask, inclusive=True)
 
 
 def _spans(times: np.ndarray, runs: list[tuple[int, int]], limit: int = 8) -> str:

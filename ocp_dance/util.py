@@ -1,0 +1,20 @@
+"""Small numeric helpers shared across the package."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def wrap_angle(a):
+    """Angle(s) [rad] wrapped to [-pi, pi)."""
+    return (np.asarray(a, float) + np.pi) % (2 * np.pi) - np.pi
+
+
+def true_runs(mask: np.ndarray, inclusive: bool = False) -> list[tuple[int, int]]:
+    """Index runs where the boolean ``mask`` (N,) is True: ``[start, stop)``, or
+    ``[start, last]`` with ``inclusive``."""
+    d = np.diff(np.concatenate([[0], np.asarray(mask).astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    if inclusive:
+        stops = stops - 1
+    return list(zip(starts.tolist(), stops.tolist()))
