@@ -12,8 +12,9 @@ regeneration here re-runs the filters over the whole motion; the processors and 
 before the modified STEP give the same result as before. Rules (each firing is logged with
 time, task, fault kind, parameter, old -> new):
 
-(a) hip-yaw joint range: psi_f of the STEP moves toward the feet's mean heading; (a') hip-yaw
-    over-speed (our addition, same spirit): the STEP turns the foot less.
+(a) hip-yaw joint range: psi_f of the STEP moves toward the feet's mean heading; (a') (our
+    addition, same spirit) when psi_f is already there, or on hip-yaw over-speed, the STEP
+    turns the foot less (yaw_f toward the swing foot's start yaw).
 (b) reach (knee below theta_s, IK cannot reach, other leg-joint range) and (e) knee velocity:
     r_f moves toward the swing foot's start position; before a mid-point's t1, r1 moves
     toward the midpoint of the start and finish positions.
@@ -324,9 +325,17 @@ class Refiner:
             old = st.psi_f
             d = float(wrap(target - old))
             st.psi_f = old + math.copysign(min(abs(d), o.yaw_step), d) if abs(d) > 1e-6 else old
-            if st.psi_f == old:
+            if st.psi_f != old:
+                return {"rule": "a", "parameter": "psi_f", "old": old, "new": st.psi_f}
+            # psi_f is already midway between the feet: the feet are turned too far apart for
+            # the hip-yaw range; the landing turns back toward the swing foot's start yaw
+            old = st.yaw_f
+            d = float(wrap(start[2] - old))
+            if abs(d) < 1e-6:
                 return None
-            return {"rule": "a", "parameter": "psi_f", "old": old, "new": st.psi_f}
+            st.yaw_f = old + math.copysign(min(abs(d), o.yaw_step), d)
+            st.psi_f = 0.5 * st.yaw_f
+            return {"rule": "a'", "parameter": "yaw_f, psi_f", "old": old, "new": st.yaw_f}
         if kind in ("knee_singular", "reach", "joint_range", "joint_velocity"):
             # (b) / (e): shorten the step (or the mid-point) toward the start
             if st.mid is not None and f.t < st.mid.t1:

@@ -73,12 +73,16 @@ class Margins:
         mid_clearance: [m] minimum swing sole-centre height at a STEP's mid time t1.
         mu: [-] Coulomb friction coefficient; the corner forces lie in the inscribed pyramid
             ``|f_x|, |f_y| <= mu / sqrt(2) f_z``.
+        yaw_friction: [-] fraction of the torsional friction limit ``mu f_z r_eq`` the yaw
+            moment of each loaded foot may use (the evaluator's ``yaw_friction_ratio_max`` is
+            checked on the dense output, between the knots too).
     """
 
     cop: float = 0.025
     collision: float = 0.01
     mid_clearance: float = 0.02
     mu: float = 0.5
+    yaw_friction: float = 0.9
 
 
 @dataclass(frozen=True)

@@ -51,11 +51,13 @@ class SolveResult:
         iterations: IPOPT iterations.
         build_time, solve_time: [s] transcription (+ solver construction) and IPOPT times.
         violations: {group: worst violation} re-computed from x (units of GROUPS).
-        violated: names of groups whose worst violation exceeds ``tol_check``.
+        violated: names of groups whose worst violation exceeds ``tol_check``, worst first.
         cost: final cost; cost_terms: {term: value}.
         t: (K,) [s] knots; q (K, nq) full configurations; v, a (K, nv_r) reduced tangent
             velocity / acceleration; forces (K, 2, 4, 3) [N] corner forces (world axes).
-        x: (n_x,) the returned iterate (last iterate on failure).
+        x: (n_x,) the returned iterate (IPOPT's last iterate on failure).
+        tol_check: [units of the groups] threshold of ``violated``.
+        stats: IPOPT wall times per evaluation kind [s].
     """
 
     problem: DanceProblem
@@ -135,12 +137,16 @@ def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, F:
     return {"pinocchio_integration_gap": gap, "pinocchio_dynamics": dyn}
 
 
-def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, **options) -> SolveResult:
-    """Solve with IPOPT (exact Hessian of the SX-expanded NLP, MUMPS).
+def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, derivatives: str = "structured",
+          **options) -> SolveResult:
+    """Solve with IPOPT (exact Hessian, MUMPS).
 
     Args:
         problem_or_nlp: a DanceProblem (transcribed here) or an Nlp.
         tol_check: a group is reported violated above this worst violation.
+        derivatives: ``"structured"`` (default): the Nlp's exact Jacobian and Lagrangian
+            Hessian assembled from per-knot SX derivatives; ``"expand"``: CasADi expands the
+            whole NLP to SX and differentiates it (same values, much slower to build).
         **options: IPOPT options overriding :data:`IPOPT_DEFAULTS` and the problem's.
 
     Returns:
@@ -152,7 +158,13 @@ def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, **options
     ipopt = dict(IPOPT_DEFAULTS)
     ipopt.update(P.solver_options.get("ipopt", {}))
     ipopt.update(options)
-    opts = {"ipopt": ipopt, "print_time": False, "expand": True}
+    if derivatives == "structured":
+        opts = {"ipopt": ipopt, "print_time": False, "expand": False,
+                "hess_lag": nlp.functions["hess_lag"], "jac_g": nlp.functions["jac_g"]}
+    elif derivatives == "expand":
+        opts = {"ipopt": ipopt, "print_time": False, "expand": True}
+    else:
+        raise ValueError(f"derivatives must be 'structured' or 'expand', got {derivatives!r}")
     solver = ca.nlpsol("ocp", "ipopt", {"x": nlp.x, "f": nlp.f, "g": nlp.g}, opts)
     build = (nlp.build_time if not isinstance(problem_or_nlp, DanceProblem) else 0.0) + time.perf_counter() - t0
     t1 = time.perf_counter()
@@ -174,7 +186,7 @@ def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, **options
     qfull = np.tile(P.q_upper_ref, (K, 1))
     qfull[:, nlp.q_idx] = qr
     terms = {n: float(ca.Function("c", [nlp.x], [e])(xval)) for n, e in nlp.cost_terms.items()}
-    violated = [g for g, val in viol.items() if val > tol_check]
+    violated = sorted((g for g, val in viol.items() if val > tol_check), key=lambda g: -viol[g])
     solver_ok = bool(st.get("success", False))
     return SolveResult(P, nlp, solver_ok and not violated, solver_ok, str(st.get("return_status")),
                        int(st.get("iter_count", -1)), build, solve_time, viol, violated,
