@@ -243,7 +243,7 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
     # nominal base: the standing root offset (relative to the feet midpoint) rotated by the
     # waist yaw, at the reference height
     stand = robot.standing_q()
-    off = stand[:2]  # the standing soles are symmetric about x = 0... their midpoint is the origin
+    off = stand[:2]  # standing root xy relative to the standing soles' midpoint (the origin)
     bases, feet = [], []
     for k in range(K):
         y = tt.waist_yaw[k]

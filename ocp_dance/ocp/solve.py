@@ -117,7 +117,6 @@ def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, F:
         gap = max(gap, float(np.max(np.abs(pin.difference(model, qr[k + 1], pred)))))
         gap = max(gap, float(np.max(np.abs(v[k + 1] - v[k] - a[k] * hk))))
     mg = nlp.twin.mass * GRAVITY
-    robot = nlp.problem.robot
     refs = nlp.problem.refs
     dyn = 0.0
     for k in range(len(qr)):
@@ -133,7 +132,6 @@ def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, F:
         r_lin = ftot - (dh.linear + np.array([0, 0, mg]))
         r_ang = mom - dh.angular
         dyn = max(dyn, float(np.max(np.abs(np.concatenate([r_lin, r_ang])))) / mg)
-    _ = robot
     return {"pinocchio_integration_gap": gap, "pinocchio_dynamics": dyn}
 
 

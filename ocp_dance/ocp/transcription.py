@@ -22,8 +22,16 @@ Integration (group ``integration``), on the manifold, with h_k = t_k+1 - t_k::
 so the interpolant ``q(t_k + s) = integrate(q_k, v_k s + a_k s^2/2)`` is continuous and is the
 one :func:`ocp_dance.ocp.solve.to_motion` samples.
 
+Dynamics (group ``centroidal_dynamics``) are enforced at the knots with the twin's
+``com_h_hdot_fn(q_k, v_k, a_k)``; the forces of knot k may load the feet in contact *inside*
+[t_k, t_k+1] (where a_k acts), so the knot at a lift-off already balances on the support foot.
+Forces act at the corners of the *reference* sole (the support pose constraints hold the
+soles there). Costs are named terms (:data:`COST_TERMS`) weighted per knot by
+``weight * dt_k`` (trapezoid), computed inside the per-knot function.
+
 Constraint groups (``Nlp.g_groups``: name -> slice of g; ``Nlp.bound_groups``: name ->
-(indices of x, lb, ub)) are listed in :data:`GROUPS`.
+(indices of x, lb, ub)) are listed in :data:`GROUPS`. Not in this slice: self-collision
+(``margins.collision`` unused), optimised landing poses, a time-varying upper body.
 """
 
 from __future__ import annotations
