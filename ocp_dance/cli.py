@@ -135,8 +135,8 @@ def cmd_solve(args) -> int:
     from .problem import load_problem
 
     prob = load_problem(args.problem)
-    if args.method != "baseline":
-        raise OcpDanceError(f"--method {args.method}: not available yet (the OCP generator is issue 4); use --method baseline")
+    if args.method == "ocp":
+        return _solve_ocp(prob, Path(args.out), args)
     opts = options_from_table(prob.tables.get("baseline", {}), prob.path)
     out = Path(args.out)
     t_all = time.perf_counter()
@@ -170,6 +170,62 @@ def cmd_solve(args) -> int:
         _say("  " + line)
     _say(f"wrote {out / 'motion.npz'}, {out / 'tasks.json'} (dancer's tasks, robot space), {out / 'tasks_refined.json'}, "
          f"{out / 'report.json'} in {report['timings_s']['total_s']:.1f} s")
+    return 0
+
+
+def _solve_ocp(prob, out: Path, args) -> int:
+    """`solve --method ocp`: the whole-body OCP over the whole horizon (first slice, issue 4).
+
+    On failure nothing claims success: no motion.npz is written, the last iterate goes to
+    ``failed_iterate.npz`` with the violated constraint groups in ``report.json``, exit 3.
+    """
+    from .evaluate import evaluate, format_report
+    from .ocp.problem import make_problem
+    from .ocp.solve import solve, to_motion
+    from .pipeline import prepare
+
+    t_all = time.perf_counter()
+    ocp_opts = dict(prob.tables.get("ocp", {}))
+    dt_ocp = ocp_opts.pop("dt_ocp", 0.04)
+    if ocp_opts:
+        raise OcpDanceError(f"{prob.path}: ocp.{', '.join(sorted(ocp_opts))}: unknown key(s); known: dt_ocp")
+    if isinstance(dt_ocp, bool) or not isinstance(dt_ocp, (int, float)) or not 0.005 <= dt_ocp <= 0.1:
+        raise OcpDanceError(f"{prob.path}: ocp.dt_ocp: expected a knot spacing in [0.005, 0.1] s, got {dt_ocp!r}")
+    prep = prepare(prob, progress=_say)
+    t0 = time.perf_counter()
+    problem = make_problem(prep.robot, prep.tasks, dt_ocp=float(dt_ocp))
+    _say(f"OCP: {problem.n_knots} knots over {prep.tasks.sequence[-1].tf:.1f} s; solving with IPOPT")
+    res = solve(problem)
+    _say(res.summary())
+    out.mkdir(parents=True, exist_ok=True)
+    report = {
+        "method": "ocp", "problem": str(prob.path), "robot": prep.robot.name, "scale": prep.scale,
+        "success": res.success, "status": res.status, "iterations": res.iterations, "n_knots": problem.n_knots,
+        "violations": res.violations, "violated": res.violated, "cost_terms": res.cost_terms,
+        "timings_s": {**prep.timings, "build_s": res.build_time, "solve_s": res.solve_time,
+                      "per_iteration_s": res.solve_time / max(res.iterations, 1)},
+        "notes": ["first slice: the upper body is held at the standing pose; no self-collision constraint yet"],
+    }
+    if not res.success:
+        import numpy as np
+
+        _write_atomic(out / "failed_iterate.npz", lambda p: np.savez(p, t=res.t, q=res.q, x=res.x))
+        report["timings_s"]["total_s"] = time.perf_counter() - t_all
+        _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=_jsonable) + "\n"))
+        print(f"ocp-dance: error: OCP failed ({res.status}); violated: {', '.join(res.violated) or 'none re-checked'}; "
+              f"last iterate in {out / 'failed_iterate.npz'}", file=sys.stderr)
+        return 3
+    motion = to_motion(res)
+    ev = evaluate(motion, prep.tasks, prep.robot)
+    report["evaluation"] = ev.metrics
+    report["timings_s"]["total_s"] = time.perf_counter() - t_all
+    motion.stats = report
+    _write_atomic(out / "tasks.json", lambda p: prep.tasks.save(p))
+    _write_atomic(out / "motion.npz", lambda p: motion.save(p))
+    _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=_jsonable) + "\n"))
+    for line in format_report(ev.metrics):
+        _say("  " + line)
+    _say(f"wrote {out / 'motion.npz'}, {out / 'tasks.json'}, {out / 'report.json'} in {report['timings_s']['total_s']:.1f} s")
     return 0
 
 

@@ -145,3 +145,18 @@ def test_problem_file_errors(tmp_path):
             load_problem(p)
         msg = str(e.value)
         assert field in msg and "p.toml" in msg and "\n" not in msg
+
+
+def test_solve_ocp_short_window(tmp_path, capsys):
+    """`solve --method ocp` on 1.2 s of the synthetic dancer (with the 1.5 s lead-in/out):
+    succeeds and writes a Motion that the evaluator finds balanced and within limits."""
+    from ocp_dance.motion import Motion
+
+    prob = tmp_path / "p.toml"
+    prob.write_text('capture = "synthetic"\nseed = 1\nrobot = "talos"\nend_s = 2.0\n[ocp]\ndt_ocp = 0.05\n')
+    code = main(["solve", str(prob), "--method", "ocp", "--out", str(tmp_path / "o")])
+    assert code == 0, capsys.readouterr().err
+    m = Motion.load(tmp_path / "o" / "motion.npz")
+    rep = json.loads((tmp_path / "o" / "report.json").read_text())
+    assert m.method == "ocp" and rep["success"] and rep["evaluation"]["zmp_margin_min_m"] > 0
+    assert rep["evaluation"]["joint_pos_violations"] == 0
