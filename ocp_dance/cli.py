@@ -16,6 +16,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from .errors import OcpDanceError
+from .motion import json_default
 
 EXIT_INPUT = 2
 
@@ -160,7 +161,7 @@ def cmd_solve(args) -> int:
     _write_atomic(out / "tasks.json", lambda p: prep.tasks.save(p))  # the dancer's, robot space
     _write_atomic(out / "tasks_refined.json", lambda p: res.tasks.save(p))  # after skill refinement
     _write_atomic(out / "motion.npz", lambda p: res.motion.save(p))
-    _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=_jsonable) + "\n"))
+    _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=json_default) + "\n"))
     if args.csv:
         _write_atomic(out / "motion.csv", lambda p: res.motion.save_csv(p))
     fb, fa = report["faults_before"], report["faults_after"]
@@ -194,6 +195,7 @@ def _solve_ocp(prob, out: Path, args) -> int:
     prep = prepare(prob, progress=_say)
     t0 = time.perf_counter()
     problem = make_problem(prep.robot, prep.tasks, dt_ocp=float(dt_ocp))
+    t_problem = time.perf_counter() - t0
     _say(f"OCP: {problem.n_knots} knots over {prep.tasks.sequence[-1].tf:.1f} s; solving with IPOPT")
     res = solve(problem)
     _say(res.summary())
@@ -202,7 +204,7 @@ def _solve_ocp(prob, out: Path, args) -> int:
         "method": "ocp", "problem": str(prob.path), "robot": prep.robot.name, "scale": prep.scale,
         "success": res.success, "status": res.status, "iterations": res.iterations, "n_knots": problem.n_knots,
         "violations": res.violations, "violated": res.violated, "cost_terms": res.cost_terms,
-        "timings_s": {**prep.timings, "build_s": res.build_time, "solve_s": res.solve_time,
+        "timings_s": {**prep.timings, "references_s": t_problem, "build_s": res.build_time, "solve_s": res.solve_time,
                       "per_iteration_s": res.solve_time / max(res.iterations, 1)},
         "notes": ["first slice: the upper body is held at the standing pose; no self-collision constraint yet"],
     }
@@ -211,7 +213,7 @@ def _solve_ocp(prob, out: Path, args) -> int:
 
         _write_atomic(out / "failed_iterate.npz", lambda p: np.savez(p, t=res.t, q=res.q, x=res.x))
         report["timings_s"]["total_s"] = time.perf_counter() - t_all
-        _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=_jsonable) + "\n"))
+        _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=json_default) + "\n"))
         print(f"ocp-dance: error: OCP failed ({res.status}); violated: {', '.join(res.violated) or 'none re-checked'}; "
               f"last iterate in {out / 'failed_iterate.npz'}", file=sys.stderr)
         return 3
@@ -222,23 +224,11 @@ def _solve_ocp(prob, out: Path, args) -> int:
     motion.stats = report
     _write_atomic(out / "tasks.json", lambda p: prep.tasks.save(p))
     _write_atomic(out / "motion.npz", lambda p: motion.save(p))
-    _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=_jsonable) + "\n"))
+    _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=json_default) + "\n"))
     for line in format_report(ev.metrics):
         _say("  " + line)
     _say(f"wrote {out / 'motion.npz'}, {out / 'tasks.json'}, {out / 'report.json'} in {report['timings_s']['total_s']:.1f} s")
     return 0
-
-
-def _jsonable(o):
-    import numpy as np
-
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    if hasattr(o, "__dict__"):
-        return o.__dict__
-    return str(o)
 
 
 def cmd_evaluate(args) -> int:
@@ -246,7 +236,7 @@ def cmd_evaluate(args) -> int:
 
     metrics = evaluate_file(args.motion, tasks_path=args.tasks, collision_stride=args.collision_stride)
     if args.json:
-        print(json.dumps(metrics, indent=1, default=_jsonable))
+        print(json.dumps(metrics, indent=1, default=json_default))
     else:
         for line in format_report(metrics):
             _say(line)

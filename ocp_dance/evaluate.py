@@ -62,6 +62,8 @@ import pinocchio as pin
 from .motion import Motion
 from .tasks.model import Squat, Step, TaskSequence
 from .zmp import finite_difference_derivatives, zmp_from_momentum_rate
+from .contact import contact_wrench, equivalent_friction_radius  # noqa: F401 (re-exported)
+from .util import wrap_angle
 
 SIDES = ("left", "right")
 LIMIT_TOL = 1e-9  # [rad] tolerance of the joint position limit check
@@ -99,26 +101,6 @@ class Evaluation:
 # ------------------------------------------------------------------------------------------
 # Geometry helpers
 # ------------------------------------------------------------------------------------------
-
-
-def equivalent_friction_radius(length: float, width: float) -> float:
-    """[m] Mean distance of a ``length`` x ``width`` rectangle's points from its centre.
-
-    ``r_eq = (1/A) ∫ |r| dA``. With half sides ``a = length/2``, ``b = width/2`` and
-    ``d = sqrt(a^2 + b^2)``, integrating over one quadrant
-    (``∫0^a ∫0^b sqrt(x^2+y^2) dy dx = [2abd + a^3 ln((b+d)/a) + b^3 ln((a+d)/b)] / 6``):
-
-        r_eq = [2 d + (a^2/b) ln((b + d)/a) + (b^2/a) ln((a + d)/b)] / 6
-
-    Under a uniform pressure and Coulomb friction mu, a sole spinning about its centre
-    transmits at most the yaw moment ``mu f_z r_eq``. Talos' 0.2043 x 0.1241 m sole gives
-    0.0640 m, G1's 0.17 x 0.06 m sole 0.0470 m.
-    """
-    a, b = 0.5 * float(length), 0.5 * float(width)
-    if a <= 0 or b <= 0:
-        raise ValueError(f"sole size must be positive, got {length} x {width}")
-    d = math.hypot(a, b)
-    return (2 * d + a * a / b * math.log((b + d) / a) + b * b / a * math.log((a + d) / b)) / 6.0
 
 
 def planar_pose(M: pin.SE3) -> np.ndarray:
@@ -176,10 +158,6 @@ def signed_distance(p: np.ndarray, hull: np.ndarray) -> float:
     s = np.clip(np.einsum("ij,ij->i", p - a, e) / L**2, 0.0, 1.0)
     closest = a + s[:, None] * e
     return -float(np.linalg.norm(closest - p, axis=1).min())
-
-
-def _wrap(x: float) -> float:
-    return float((x + math.pi) % (2 * math.pi) - math.pi)
 
 
 def _compose(s: np.ndarray, r, yaw: float) -> np.ndarray:
@@ -294,10 +272,8 @@ def evaluate(motion: Motion, tasks: TaskSequence | None = None, robot=None, mu: 
             zmp[k] = zmp_from_momentum_rate(com[k], dh.linear, dh.angular, m_tot, g)
         except ValueError:
             pass  # no positive vertical contact force: ZMP undefined (NaN)
-        tau = pin.rnea(model, data, Q[k], V[k], A[k])
+        force[k], moment_O[k] = contact_wrench(model, data, Q[k], V[k], A[k])
         pin.forwardKinematics(model, data, Q[k])
-        w = data.oMi[1].act(pin.Force(tau[:6]))
-        force[k], moment_O[k] = w.linear, w.angular
         for i in range(2):
             M = pin.updateFramePlacement(model, data, fids[i]) * offsets[i]
             sole_xyyaw[i, k] = planar_pose(M)
@@ -458,7 +434,7 @@ def _task_metrics(metrics: dict, tasks: TaskSequence, t: np.ndarray, Q: np.ndarr
         per_step.append({"step": n, "foot": step.foot, "tf_s": float(t[kf]),
                          "target": target.tolist(), "actual": actual.tolist(),
                          "err_m": float(np.linalg.norm(actual[:2] - target[:2])),
-                         "yaw_err_rad": abs(_wrap(actual[2] - target[2]))})
+                         "yaw_err_rad": abs(float(wrap_angle(actual[2] - target[2])))})
     metrics["landing_steps"] = per_step
     if per_step:
         w = max(per_step, key=lambda s: s["err_m"])

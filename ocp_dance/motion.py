@@ -66,7 +66,7 @@ class Motion:
             sole_offsets=np.asarray(self.sole_offsets, float),
             sole_size=np.asarray(self.sole_size, float),
             method=np.asarray(self.method),
-            stats_json=np.asarray(json.dumps(self.stats, default=_json_default)),
+            stats_json=np.asarray(json.dumps(self.stats, default=json_default)),
         )
         tmp.replace(p)
 
@@ -110,7 +110,8 @@ class Motion:
         )
 
 
-def _json_default(o: Any) -> Any:
+def json_default(o: Any) -> Any:
+    """``json.dumps`` default for numpy values, dataclasses and plain objects."""
     if isinstance(o, np.ndarray):
         return o.tolist()
     if isinstance(o, (np.floating, np.integer)):

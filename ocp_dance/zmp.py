@@ -156,10 +156,9 @@ def zmp_from_accelerations(model: pin.Model, q: np.ndarray, v: np.ndarray, a: np
         ValueError: the vertical contact force is not positive.
     """
     data = model.createData() if data is None else data
-    tau = pin.rnea(model, data, q, v, a)
-    pin.forwardKinematics(model, data, q)  # rnea does not leave the world placements in data.oMi
-    w = data.oMi[1].act(pin.Force(tau[:6]))
-    f, n = w.linear, w.angular
+    from .contact import contact_wrench
+
+    f, n = contact_wrench(model, data, q, v, a)
     if not f[2] > 0:
         raise ValueError(f"vertical contact force f_z = {f[2]:.6g} N <= 0: the ZMP is undefined")
     return np.array([-n[1] / f[2], n[0] / f[2]])

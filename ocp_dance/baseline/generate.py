@@ -220,6 +220,7 @@ class FaultChecker:
         sc = self.self_collision
         ks = np.arange(0, len(Q), max(1, self.opts.collision_stride))
         colliding = []
+        pair_names = sc.pairs()
         for k in ks:
             d = sc.distances(Q[k])
             j = int(np.argmin(d)) if d.size else -1
@@ -227,7 +228,7 @@ class FaultChecker:
                 cp = sc.geom.collisionPairs[j]
                 ja = sc.geom.geometryObjects[cp.first].parentJoint
                 jb = sc.geom.geometryObjects[cp.second].parentJoint
-                colliding.append((k, float(d[j]), sc.pairs()[j], self._leg(ja), self._leg(jb)))
+                colliding.append((k, float(d[j]), pair_names[j], self._leg(ja), self._leg(jb)))
         # group consecutive samples of the same pair into one fault
         prev = None
         for k, d, pair, la, lb in colliding:

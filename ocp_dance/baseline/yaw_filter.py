@@ -26,6 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..zmp import finite_difference_derivatives
+from ..contact import contact_wrench, equivalent_friction_radius
 
 SIDES = ("left", "right")
 
@@ -55,10 +56,7 @@ def _support_points(robot, Q: np.ndarray, contact: np.ndarray, data: pin.Data) -
 def _moment_and_force(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.ndarray,
                       p: np.ndarray) -> tuple[float, float]:
     """(Mz [N m], fz [N]) of one state about the world point p (3,); see :func:`yaw_moment`."""
-    tau = pin.rnea(model, data, q, v, a)
-    # tau[:6] is in the root (free-flyer, joint 1) frame, whose world placement is q[:7].
-    w = pin.XYZQUATToSE3(q[:7]).act(pin.Force(tau[:6]))  # floor -> robot, world axes, about O
-    f, n_o = w.linear, w.angular
+    f, n_o = contact_wrench(model, data, q, v, a)  # floor -> robot, world axes, about O
     n_p_z = n_o[2] - (p[0] * f[1] - p[1] * f[0])  # (n_O - p x f)_z: about the vertical through p
     return -float(n_p_z), float(f[2])
 
@@ -112,25 +110,6 @@ def yaw_moment(robot, Q: np.ndarray, dt: float, contact: np.ndarray) -> tuple[np
     for k in range(Q.shape[0]):
         Mz[k], fz[k] = _moment_and_force(model, data, Q[k], V[k], A[k], P[k])
     return Mz, fz
-
-
-def equivalent_friction_radius(sole_size) -> float:
-    """[m] mean distance from its centre of the points of a rectangular sole.
-
-    For a length ``a`` and width ``b`` (``sole_size = (a, b)`` [m]) and ``d = sqrt(a^2 + b^2)``,
-    integrating ``r`` over ``[-a/2, a/2] x [-b/2, b/2]`` in closed form gives
-
-        r_eq = (1 / 12) * (2 d + (a^2 / b) ln((b + d) / a) + (b^2 / a) ln((a + d) / b))
-
-    (for a unit square ``(sqrt 2 + ln(1 + sqrt 2)) / 6 = 0.3826``). With a uniform pressure
-    ``fz / (a b)`` and Coulomb friction ``mu``, the maximum friction torque about the centre
-    is ``mu * fz * r_eq`` (every area element slides tangentially at the onset of a pure spin).
-    """
-    a, b = (float(x) for x in sole_size)
-    if a <= 0 or b <= 0:
-        raise ValueError(f"sole_size must be positive, got {sole_size}")
-    d = np.hypot(a, b)
-    return float((2 * d + a * a / b * np.log((b + d) / a) + b * b / a * np.log((a + d) / b)) / 12)
 
 
 def friction_moment_limit(fz, mu: float, sole_size) -> np.ndarray:

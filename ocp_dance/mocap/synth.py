@@ -36,6 +36,7 @@ from .capture import Capture
 from .synth_body import HumanBody, PELVIS_MARKERS, HEEL_UP, TOE_UP
 from .synth_motion import Motion, generate_motion
 from .synth_plan import Plan, build_plan
+from ..util import wrap_angle
 
 NOISE_SIGMA = 0.001  # [m]
 FOOT_MARKERS = ("LHEE", "LTOE", "LANK", "RHEE", "RTOE", "RANK")
@@ -72,8 +73,7 @@ class SynthResult:
     gaps: list[tuple[str, int, int]]
 
 
-def _wrap(a: np.ndarray | float) -> Any:
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+_wrap = wrap_angle
 
 
 def foot_reference(clean: dict[str, np.ndarray], s: str) -> tuple[np.ndarray, np.ndarray]:

@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from ..util import wrap_angle
 
 #: Beats in one repetition of the pattern.
 PATTERN_BEATS = 13
@@ -98,8 +99,7 @@ class Plan:
     params: dict = field(default_factory=dict)
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
+_wrap = wrap_angle
 
 
 class _Builder:

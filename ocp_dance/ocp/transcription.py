@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..evaluate import equivalent_friction_radius
+from ..contact import equivalent_friction_radius
 from ..tasks.model import FEET
 from .problem import DanceProblem
 from .twin import CasadiTwin, quat_to_rot

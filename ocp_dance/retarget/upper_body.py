@@ -57,6 +57,7 @@ from ..errors import InputError
 from ..mocap.capture import Capture
 from ..mocap.markers import MarkerMap, resolve_markers
 from .limits import limit_range, limit_velocity
+from ..util import wrap_angle
 
 SIDES = ("left", "right")
 #: [Hz] cut-off of the zero-phase low-pass on marker positions (noise ~1 mm).
@@ -128,8 +129,7 @@ def _zyx(R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return yaw, pitch, roll
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
+_wrap = wrap_angle
 
 
 def _weight(measure: np.ndarray, band: tuple[float, float]) -> np.ndarray:
