@@ -20,6 +20,26 @@ from .problem import Problem
 from .tasks.model import TaskSequence
 
 
+#: [Hz] zero-phase low-pass of the retargeted upper-body joint angles (``[execution]
+#: upper_body_cutoff_hz``). Angles computed from markers spike where a rotation is nearly
+#: unobservable (a straight elbow hides the upper-arm twist): up to 175 rad/s^2 over one
+#: capture sample on the synthetic dancer, which no arm actuator produces and which no
+#: balance controller sampled at 25-50 Hz can see. 6 Hz (4th-order Butterworth, filtfilt)
+#: keeps the dance (deviation <= 0.03 rad there) and brings the peak to 46 rad/s^2.
+UPPER_BODY_CUTOFF_HZ = 6.0
+
+
+def lowpass_joint_angles(q: np.ndarray, rate_hz: float, cutoff_hz: float) -> np.ndarray:
+    """(N, n) joint angles low-passed at ``cutoff_hz`` (4th-order Butterworth, zero phase)."""
+    from scipy.signal import butter, filtfilt
+
+    fc = min(cutoff_hz, 0.4 * rate_hz)
+    b, a = butter(4, fc / (0.5 * rate_hz))
+    if len(q) <= 3 * max(len(a), len(b)):
+        return q
+    return filtfilt(b, a, q, axis=0)
+
+
 @dataclass
 class Prepared:
     """Everything a generator needs, plus what it came from."""
@@ -71,7 +91,8 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     ex = dict(problem.tables.get("execution", {}))
     scale_override = ex.pop("scale", None)
     lead_s = ex.pop("lead_s", 1.5)
-    for key, v in (("scale", scale_override), ("lead_s", lead_s)):
+    cutoff = ex.pop("upper_body_cutoff_hz", UPPER_BODY_CUTOFF_HZ)
+    for key, v in (("scale", scale_override), ("lead_s", lead_s), ("upper_body_cutoff_hz", cutoff)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or v <= 0):
             raise ProblemDefinitionError(problem.path, f"execution.{key}", f"expected a positive number, got {v!r}")
     if ex:
@@ -101,7 +122,8 @@ def prepare(problem: Problem, progress=None) -> Prepared:
 
     t0 = time.perf_counter()
     ub = retarget_upper_body(cap, robot, problem.markers)
-    ut, uq = _blend_lead(robot, ub.t + float(lead_s), ub.q, float(lead_s), max(x.tf for x in seq.tasks), robot.execution.dt)
+    ub_q = lowpass_joint_angles(ub.q, cap.rate_hz, float(cutoff))
+    ut, uq = _blend_lead(robot, ub.t + float(lead_s), ub_q, float(lead_s), max(x.tf for x in seq.tasks), robot.execution.dt)
     # the blends must also respect the speed limits
     vmax = robot.v_max[np.asarray(robot.upper_body_v) - 6] * 0.9
     lo = robot.q_lower[np.asarray(robot.upper_body_q) - 7]
@@ -122,20 +144,23 @@ def prepare(problem: Problem, progress=None) -> Prepared:
 
 
 def _blend_lead(robot, t: np.ndarray, q: np.ndarray, lead: float, end: float, dt: float):
-    """Resample onto the motion grid [0, end] and blend from/to the standing upper body."""
+    """Resample onto the motion grid [0, end] (C2 cubic spline of the capture-rate samples)
+    and blend from/to the standing upper body: standing still until the dance starts, then
+    a quintic smootherstep (C2: no acceleration jump) from the standing pose into the
+    dancer's over the first ``blend`` seconds of the dance, and out of it over its last."""
+    from scipy.interpolate import CubicSpline
+
     stand = robot.standing_q()[np.asarray(robot.upper_body_q)]
     tm = np.arange(0.0, end + 0.5 * dt, dt)
-    out = np.column_stack([np.interp(tm, t, q[:, j]) for j in range(q.shape[1])])
-    first, last = out[np.searchsorted(tm, t[0])], out[min(len(tm) - 1, np.searchsorted(tm, t[-1]))]
-    # still for all but the last `blend` seconds of the lead-in (and the first of the lead-out)
+    tc = np.clip(tm, t[0], t[-1])
+    out = CubicSpline(t, q, axis=0)(tc)
     blend = max(0.3, min(0.5, lead - 1.0))
-    s_in = np.clip((tm - (t[0] - blend)) / blend, 0, 1)
-    w = 3 * s_in**2 - 2 * s_in**3
-    pre = tm < t[0]
-    out[pre] = stand + (first - stand) * w[pre, None]
-    t_end = t[-1]
-    s_out = np.clip((tm - t_end) / blend, 0, 1)
-    w = 3 * s_out**2 - 2 * s_out**3
-    post = tm > t_end
-    out[post] = last + (stand - last) * w[post, None]
-    return tm, out
+    duration = t[-1] - t[0]
+    blend = min(blend, duration / 2)
+
+    def smoother(x):
+        x = np.clip(x, 0.0, 1.0)
+        return x**3 * (10 - 15 * x + 6 * x**2)
+
+    w = smoother((tm - t[0]) / blend) * smoother((t[-1] - tm) / blend)
+    return tm, stand + (out - stand) * w[:, None]
