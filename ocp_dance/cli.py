@@ -175,59 +175,122 @@ def cmd_solve(args) -> int:
 
 
 def _solve_ocp(prob, out: Path, args) -> int:
-    """`solve --method ocp`: the whole-body OCP over the whole horizon (first slice, issue 4).
+    """`solve --method ocp`: the whole-body OCP, window by window for long dances.
 
-    On failure nothing claims success: no motion.npz is written, the last iterate goes to
-    ``failed_iterate.npz`` with the violated constraint groups in ``report.json``, exit 3.
+    Writes ``motion.npz``, ``tasks.json`` (the dancer's tasks, robot space),
+    ``tasks_refined.json`` (with the solved landing poses) and ``report.json`` (iterations,
+    timings per phase and per window, the worst violation per constraint group, the
+    evaluator's metrics and the landing deviation per STEP). On failure nothing claims
+    success: no motion.npz; the solver's last iterate goes to ``failed_iterate.npz`` and
+    the iterate of smallest constraint violation to ``best_iterate.npz``, the violated groups
+    to ``report.json``; exit 3.
     """
+    import numpy as np
+
     from .evaluate import evaluate, format_report
-    from .ocp.problem import make_problem
-    from .ocp.solve import solve, to_motion
+    from .ocp.options import ocp_options
+    from .ocp.solve import to_motion
+    from .ocp.windows import plan_windows, solve_dance
     from .pipeline import prepare
 
     t_all = time.perf_counter()
-    ocp_opts = dict(prob.tables.get("ocp", {}))
-    dt_ocp = ocp_opts.pop("dt_ocp", 0.04)
-    if ocp_opts:
-        raise OcpDanceError(f"{prob.path}: ocp.{', '.join(sorted(ocp_opts))}: unknown key(s); known: dt_ocp")
-    if isinstance(dt_ocp, bool) or not isinstance(dt_ocp, (int, float)) or not 0.005 <= dt_ocp <= 0.1:
-        raise OcpDanceError(f"{prob.path}: ocp.dt_ocp: expected a knot spacing in [0.005, 0.1] s, got {dt_ocp!r}")
+    opts = ocp_options(prob.tables.get("ocp"), prob.path)
     prep = prepare(prob, progress=_say)
+    seq = prep.tasks.sequence
+    plan = plan_windows(prep.tasks, seq[0].t0, seq[-1].tf, opts.window_s, opts.overlap_s)
+    _say(f"OCP: {seq[-1].tf - seq[0].t0:.1f} s in {len(plan)} window(s) of about {opts.window_s:g} s, "
+         f"knots every {opts.dt_ocp:g} s; IPOPT{' with compiled derivatives' if opts.codegen else ''}")
     t0 = time.perf_counter()
-    problem = make_problem(prep.robot, prep.tasks, dt_ocp=float(dt_ocp))
-    t_problem = time.perf_counter() - t0
-    _say(f"OCP: {problem.n_knots} knots over {prep.tasks.sequence[-1].tf:.1f} s; solving with IPOPT")
-    res = solve(problem)
+    res = solve_dance(prep.robot, prep.tasks, upper=(prep.upper_t, prep.upper_q), dt_ocp=opts.dt_ocp,
+                      window_s=opts.window_s, overlap_s=opts.overlap_s, progress=_say, codegen=opts.codegen,
+                      weights=opts.weights, margins=opts.margins, landing=opts.landing,
+                      solver_options={"ipopt": {"max_iter": opts.max_iter}})
+    t_ocp = time.perf_counter() - t0
     _say(res.summary())
     out.mkdir(parents=True, exist_ok=True)
     report = {
         "method": "ocp", "problem": str(prob.path), "robot": prep.robot.name, "scale": prep.scale,
-        "success": res.success, "status": res.status, "iterations": res.iterations, "n_knots": problem.n_knots,
+        "success": res.success, "status": res.status, "iterations": res.iterations,
+        "n_knots": int(res.stats.get("n_knots", len(res.t))), "windows": res.stats.get("windows", []),
         "violations": res.violations, "violated": res.violated, "cost_terms": res.cost_terms,
-        "timings_s": {**prep.timings, "references_s": t_problem, "build_s": res.build_time, "solve_s": res.solve_time,
+        "options": {"dt_ocp": opts.dt_ocp, "window_s": opts.window_s, "overlap_s": opts.overlap_s,
+                    "landing": opts.landing, "codegen": opts.codegen, "max_iter": opts.max_iter,
+                    "weights": vars(opts.weights), "margins": vars(opts.margins)},
+        "timings_s": {**prep.timings, "build_s": res.build_time, "solve_s": res.solve_time, "ocp_total_s": t_ocp,
                       "per_iteration_s": res.solve_time / max(res.iterations, 1)},
-        "notes": ["first slice: the upper body is held at the standing pose; no self-collision constraint yet"],
     }
     if not res.success:
-        import numpy as np
-
         _write_atomic(out / "failed_iterate.npz", lambda p: np.savez(p, t=res.t, q=res.q, x=res.x))
+        if res.best_x is not None:
+            _write_atomic(out / "best_iterate.npz",
+                          lambda p: np.savez(p, x=res.best_x, max_violation=res.best_violation))
+        report["best_iterate_violation"] = res.best_violation
         report["timings_s"]["total_s"] = time.perf_counter() - t_all
         _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=json_default) + "\n"))
-        print(f"ocp-dance: error: OCP failed ({res.status}); violated: {', '.join(res.violated) or 'none re-checked'}; "
-              f"last iterate in {out / 'failed_iterate.npz'}", file=sys.stderr)
+        where = f" in window {res.stats['window']}" if "window" in res.stats else ""
+        print(f"ocp-dance: error: OCP failed{where} ({res.status}); violated: {', '.join(res.violated) or 'none re-checked'}; "
+              f"last iterate in {out / 'failed_iterate.npz'}, best in {out / 'best_iterate.npz'}", file=sys.stderr)
         return 3
     motion = to_motion(res)
+    t0 = time.perf_counter()
     ev = evaluate(motion, prep.tasks, prep.robot)
+    report["timings_s"]["evaluate_s"] = time.perf_counter() - t0
     report["evaluation"] = ev.metrics
+    report["landing_deviation"] = [{k: s_[k] for k in ("step", "foot", "tf_s", "err_m", "yaw_err_rad")}
+                                   for s_ in ev.metrics.get("landing_steps") or []]
     report["timings_s"]["total_s"] = time.perf_counter() - t_all
     motion.stats = report
+    refined = _refined_tasks(prep.tasks, res)
     _write_atomic(out / "tasks.json", lambda p: prep.tasks.save(p))
+    _write_atomic(out / "tasks_refined.json", lambda p: refined.save(p))
     _write_atomic(out / "motion.npz", lambda p: motion.save(p))
     _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=json_default) + "\n"))
     for line in format_report(ev.metrics):
         _say("  " + line)
-    _say(f"wrote {out / 'motion.npz'}, {out / 'tasks.json'}, {out / 'report.json'} in {report['timings_s']['total_s']:.1f} s")
+    _say(f"wrote {out / 'motion.npz'}, {out / 'tasks.json'}, {out / 'tasks_refined.json'}, {out / 'report.json'} "
+         f"in {report['timings_s']['total_s']:.1f} s")
+    return 0
+
+
+def _refined_tasks(tasks, res):
+    """The task sequence with each STEP's landing pose (on its support sole's frame Sigma_s)
+    replaced by the solved one."""
+    import copy
+
+    import numpy as np
+
+    from .baseline.processors import relative
+
+    out = copy.deepcopy(tasks)
+    knots = res.t
+    for st in out.steps:
+        k = int(np.argmin(np.abs(knots - st.tf)))
+        if abs(knots[k] - st.tf) > 1e-9:
+            continue
+        i = 0 if st.foot == "left" else 1
+        r = relative(res.stance[k, 1 - i], res.stance[k, i])  # landing on the support sole's frame
+        st.r_f = [float(r[0]), float(r[1])]
+        st.yaw_f = float(r[2])
+    return out
+
+
+def _default_problem() -> Path:
+    p = Path("problems/default.toml")
+    if not p.is_file():
+        raise OcpDanceError("bench: no problem file given and no problems/default.toml here; pass one")
+    return p
+
+
+def cmd_bench(args) -> int:
+    from .bench import dumps, format_bench, run_bench
+
+    path = args.problem or str(_default_problem())
+    rep = run_bench(path, excerpt_s=args.excerpt, skip_baseline=args.no_baseline, progress=_say)
+    for line in format_bench(rep):
+        print(line)
+    if args.json:
+        _write_atomic(Path(args.json), lambda p: p.write_text(dumps(rep) + "\n"))
+        _say(f"wrote {args.json}")
     return 0
 
 
@@ -347,6 +410,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.add_argument("--collision-stride", type=int, default=4, help="self-collision every N samples (default 4)")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("bench", help="time the OCP (9 s excerpt and whole dance) against the baseline in one run")
+    p.add_argument("problem", nargs="?", default=None, help="problem TOML (default: the embedded synthetic dance)")
+    p.add_argument("--excerpt", type=float, default=9.0, help="[s] length of the excerpt (default 9)")
+    p.add_argument("--no-baseline", action="store_true", help="skip the baseline run")
+    p.add_argument("--json", default=None, help="also write the report to this JSON file")
+    p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("robots", help="list the robots of the registry")
     p.set_defaults(func=cmd_robots)

@@ -1,9 +1,10 @@
-"""Whole-body OCP, first slice: one left STEP of 0.25 m on Talos over a 2-s window.
+"""Whole-body OCP: one left STEP of 0.25 m on Talos over a 2-s window, with the arms moving.
 
-Solves once per module (about 15 s transcription + IPOPT setup, 2 s IPOPT on 2 cores), then
-re-checks the solution group by group, with numeric Pinocchio, and with the shared evaluator
-on the dense 5 ms Motion; and checks that an unreachable landing fails with the violated
-group named.
+Solves once per module (a few seconds), then re-checks the solution group by group, with
+numeric Pinocchio, and with the shared evaluator on the dense 5 ms Motion; checks that an
+unreachable landing (landing fixed) fails with the violated group named, that a landing
+the legs cannot take without colliding is moved (and the meshes stay apart), and that a
+dance cut into overlapping windows joins them C2 and meets every constraint.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import pytest
 from ocp_dance.evaluate import evaluate
 from ocp_dance.ocp.problem import knot_grid, make_problem
 from ocp_dance.ocp.solve import NoSolutionFound, solve, to_motion
-from ocp_dance.ocp.transcription import GROUPS, transcribe
+from ocp_dance.ocp.transcription import GROUPS, c2_displacement, transcribe
+from ocp_dance.ocp.windows import plan_windows, solve_dance
 from ocp_dance.robots import load_robot
 from ocp_dance.tasks.model import Stand, Step, TaskSequence
 
@@ -33,9 +35,25 @@ def one_step(robot, dx: float) -> TaskSequence:
                         {"left_sole": [0, fy, 0], "right_sole": [0, -fy, 0], "waist_height": robot.execution.h_w})
 
 
+def waving_arms(robot, t_end: float = 2.0):
+    """Upper body (t, q): the standing pose with both shoulders swinging up to 0.4 rad at
+    1 Hz (ramped in and out smoothly, inside the joint limits), elbows bending with them."""
+    t = np.arange(0.0, t_end + 1e-9, 0.005)
+    q = np.tile(robot.standing_q()[np.asarray(robot.upper_body_q)], (len(t), 1))
+    ramp = np.sin(np.pi * t / t_end) ** 2
+    names = list(robot.upper_body_joints)
+    qi = np.asarray(robot.upper_body_q) - 7
+    for j, name in enumerate(names):
+        if name.startswith("arm_") and name.endswith(("_1_joint", "_4_joint")):
+            room = min(q[0, j] - robot.q_lower[qi[j]], robot.q_upper[qi[j]] - q[0, j])
+            sign = 1.0 if "left" in name else -1.0
+            q[:, j] += sign * min(0.4, 0.8 * room) * ramp * np.sin(2 * np.pi * t)
+    return t, q
+
+
 @pytest.fixture(scope="module")
 def step_problem(talos):
-    return make_problem(talos, one_step(talos, 0.25), window=(0.0, 2.0), dt_ocp=0.04)
+    return make_problem(talos, one_step(talos, 0.25), window=(0.0, 2.0), dt_ocp=0.04, upper=waving_arms(talos))
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +78,8 @@ def test_transcription_names_every_group(step_problem):
         covered[sl] = True
     assert covered.all()
     K = step_problem.n_knots
-    assert nlp.x_blocks["dq"][1] == (nlp.twin.nv, K) and nlp.twin.nv == 19
+    assert nlp.x_blocks["dq"][1] == (19, K) and len(nlp.tv_free) == 19
+    assert len(step_problem.driven_joints) == 4 and nlp.twin.nv == 19 + 4  # the arms enter the momentum
     assert {"landing_pose", "support_pose", "centroidal_dynamics", "integration"} <= set(nlp.g_groups)
 
 
@@ -73,9 +92,15 @@ def test_one_step_solves_and_rechecks(step_result):
         assert worst < 1e-6, (group, worst)
     # tangent-space consistency of the knots with numeric pinocchio on the reduced model
     model = r.nlp.twin.model
+    fr = r.nlp.tv_free
     for k, h in enumerate(r.nlp.h):
-        pred = pin.integrate(model, r.q_reduced[k], r.v[k] * h + r.a[k] * h ** 2 / 2)
-        assert np.abs(pin.difference(model, r.q_reduced[k + 1], pred)).max() < 1e-6
+        d = np.zeros(model.nv)
+        d[fr] = c2_displacement(r.v[k, fr], r.a[k, fr], r.a[k + 1, fr], h, h)
+        pred = pin.integrate(model, r.q_reduced[k], d)
+        assert np.abs(pin.difference(model, r.q_reduced[k + 1], pred)[fr]).max() < 1e-6
+    # the landing pose is a variable: without an obstacle it stays at the dancer's
+    k_land = max(r.problem.landing_knots)
+    assert np.abs(r.stance[k_land, 0] - r.problem.refs.stance[k_land, 0]).max() < 5e-3
 
 
 def test_one_step_motion_passes_evaluator(step_result, step_problem, talos):
@@ -85,7 +110,10 @@ def test_one_step_motion_passes_evaluator(step_result, step_problem, talos):
     print({k: ev[k] for k in ("zmp_margin_min_m", "joint_pos_violations", "joint_vel_ratio_max",
                               "support_slip_max_m", "landing_err_max_m", "knee_margin_min_rad",
                               "self_collision_min_m", "yaw_friction_ratio_max")})
-    assert ev["zmp_margin_min_m"] >= 0.01
+    assert ev["zmp_margin_min_m"] >= 0.01  # dense output, arms moving
+    assert ev["yaw_friction_ratio_max"] <= 1.0
+    assert ev["self_collision_min_m"] >= 0.0
+    assert ev["switch_timing_err_max_s"] <= 0.005 + 1e-9
     assert ev["joint_pos_violations"] == 0
     assert ev["joint_vel_ratio_max"] <= 1.0
     assert ev["support_slip_max_m"] < 1e-3
@@ -94,7 +122,7 @@ def test_one_step_motion_passes_evaluator(step_result, step_problem, talos):
 
 
 def test_unreachable_landing_fails_with_group_named(talos):
-    p = make_problem(talos, one_step(talos, 1.5), window=(0.0, 2.0), dt_ocp=0.04)
+    p = make_problem(talos, one_step(talos, 1.5), window=(0.0, 2.0), dt_ocp=0.04, landing="fixed")
     # monotone barrier + caps: the point is a fast, named failure, not convergence
     r = solve(p, max_iter=40, mu_strategy="monotone", max_wall_time=30.0)
     assert not r.success
@@ -122,5 +150,68 @@ def test_structured_derivatives_match_casadi_autodiff(talos):
     assert np.abs(np.triu(H) - np.triu(H_ref)).max() <= 1e-9 * max(1.0, np.abs(H_ref).max())
     g_ref, J_ref = ref.get_function("nlp_jac_g")(x, [])
     g, J = nlp.functions["jac_g"](x, [])
+    f_ref, gf_ref = ref.get_function("nlp_grad_f")(x, [])
+    f_, gf = nlp.functions["grad_f"](x, [])
+    assert abs(float(f_ - f_ref)) < 1e-12 and np.abs(ca.DM(gf - gf_ref).full()).max() < 1e-10
     assert np.abs(ca.DM(g - g_ref).full()).max() < 1e-12
     assert np.abs(ca.DM(J).full() - ca.DM(J_ref).full()).max() <= 1e-10 * max(1.0, np.abs(ca.DM(J_ref).full()).max())
+
+
+def test_colliding_landing_is_moved_and_meshes_stay_apart(talos):
+    """The dancer's left foot lands 5 mm beside the right foot: closer than the legs' proxy
+    spheres allow. The landing is a variable: the solve moves it out (the meshes stay apart)
+    and the evaluator reports by how much."""
+    fy = talos.foot_y
+    step = Step("left", 0.6, 1.2, [0.05, talos.sole_size[1] + 0.005], 0.0, 0.0)  # on the right sole's frame
+    seq = TaskSequence("test", 200, [Stand(0.0, 0.6), step, Stand(1.2, 2.0)],
+                       {"left_sole": [0, fy, 0], "right_sole": [0, -fy, 0], "waist_height": talos.execution.h_w})
+    p = make_problem(talos, seq, window=(0.0, 2.0), dt_ocp=0.04)
+    r = solve(p)
+    assert r.success, r.summary()
+    assert r.stats["n_collision_pairs"] > 0
+    m = to_motion(r)
+    ev = evaluate(m, p.tasks, talos, collision_stride=2).metrics
+    print(ev["self_collision_min_m"], ev["landing_err_max_m"])
+    assert ev["self_collision_min_m"] >= 0.0
+    assert 0.005 < ev["landing_err_max_m"] < 0.06  # moved out, and reported per step
+    assert ev["zmp_margin_min_m"] >= 0.01
+
+
+def test_plan_windows_cuts_at_double_support(talos):
+    seq = two_steps(talos)
+    plan = plan_windows(seq, 0.0, 3.2, window_s=2.2, overlap_s=1.0)
+    assert len(plan) >= 2 and plan[0][0] == 0.0 and plan[-1][2] == 3.2
+    for (a, j, b), nxt in zip(plan, plan[1:] + [None]):
+        assert a < j <= b
+        assert not any(st.t0 <= j <= st.tf for st in seq.steps)
+        if nxt is not None:
+            assert nxt[0] == j
+
+
+def two_steps(robot) -> TaskSequence:
+    fy = robot.foot_y
+    return TaskSequence("test", 200, [Stand(0.0, 0.6), Step("left", 0.6, 1.1, [0.15, fy], 0.0, 0.0),
+                                      Stand(1.1, 1.6), Step("right", 1.6, 2.1, [0.30, -fy], 0.0, 0.0),
+                                      Stand(2.1, 3.2)],
+                        {"left_sole": [0, fy, 0], "right_sole": [0, -fy, 0], "waist_height": robot.execution.h_w})
+
+
+def test_windows_join_c2_and_meet_every_constraint(talos):
+    seq = two_steps(talos)
+    r = solve_dance(talos, seq, window_s=2.2, overlap_s=1.0)
+    assert r.stats["n_windows"] >= 2
+    assert r.success, r.summary()
+    # one knot grid, and the C2 interpolant's gaps are closed across the junctions too
+    model = r.nlp.twin.model
+    fr = r.nlp.tv_free
+    for k in range(len(r.t) - 1):
+        h = r.t[k + 1] - r.t[k]
+        d = np.zeros(model.nv)
+        d[fr] = c2_displacement(r.v[k, fr], r.a[k, fr], r.a[k + 1, fr], h, h)
+        pred = pin.integrate(model, r.q_reduced[k], d)
+        assert np.abs(pin.difference(model, r.q_reduced[k + 1], pred)[fr]).max() < 1e-6
+        assert np.abs(r.v[k + 1, fr] - r.v[k, fr] - h * (r.a[k, fr] + r.a[k + 1, fr]) / 2).max() < 1e-6
+    ev = evaluate(to_motion(r), seq, talos, collision_stride=10).metrics
+    assert ev["zmp_margin_min_m"] >= 0.01
+    assert ev["support_slip_max_m"] < 1e-3
+    assert ev["landing_err_max_m"] < 0.02

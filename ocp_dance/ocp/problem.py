@@ -22,9 +22,13 @@ import numpy as np
 
 from ..baseline.processors import task_trajectories
 from ..errors import OcpDanceError
-from ..tasks.model import FEET, Step, TaskSequence
+from ..tasks.model import FEET, Stand, Step, TaskSequence
 
-__all__ = ["DanceProblem", "Margins", "References", "Weights", "knot_grid", "make_problem"]
+__all__ = ["DanceProblem", "InitialState", "Margins", "References", "Weights", "knot_grid", "make_problem",
+           "upper_body_spline"]
+
+SOLVERS = ("ipopt",)
+LANDING_MODES = ("free", "fixed")
 
 
 class ProblemError(OcpDanceError):
@@ -48,6 +52,8 @@ class Weights:
         cop: [1/(m^2 s)] per-foot moment about the sole centre divided by m g (CoP near the
             sole centres).
         posture: [1/(rad^2 s)] (resp. m^2) deviation dq from the nominal (IK reference).
+        landing: [1/m^2] per STEP: solved landing position (x, y) vs the dancer's (scaled).
+        landing_yaw: [1/rad^2] per STEP: solved landing yaw vs the dancer's.
     """
 
     waist_height: float = 200.0
@@ -60,6 +66,8 @@ class Weights:
     force: float = 1e-2
     cop: float = 50.0
     posture: float = 1e-2
+    landing: float = 2e3
+    landing_yaw: float = 2e2
 
 
 @dataclass(frozen=True)
@@ -69,7 +77,15 @@ class Margins:
     Attributes:
         cop: [m] the corner forces act at the sole rectangle shrunk by this on every side, so
             each foot's CoP (and the ZMP) stays this far inside the sole.
-        collision: [m] self-collision distance margin (not used by this slice's transcription).
+        joint: [rad] the optimised joints stay this far inside their URDF position limits at
+            the knots (the dense interpolant may bulge slightly between them).
+        collision: [m] distance margin between the two legs' proxy spheres
+            (:mod:`ocp_dance.robots.proxies`). The spheres cover the meshes' convex hulls
+            (about 1 cm fatter than them towards the other leg, more elsewhere), so 0 already
+            keeps the meshes apart; Talos' standing posture leaves only 1.8 mm between them.
+        collision_screen: [m] a (knot, sphere pair) gets a constraint when the pair is closer
+            than this in the IK nominal; after the solve every pair at every knot is re-checked
+            and missed ones are added and the problem re-solved.
         mid_clearance: [m] minimum swing sole-centre height at a STEP's mid time t1.
         mu: [-] Coulomb friction coefficient; the corner forces lie in the inscribed pyramid
             ``|f_x|, |f_y| <= mu / sqrt(2) f_z``.
@@ -79,10 +95,12 @@ class Margins:
     """
 
     cop: float = 0.025
-    collision: float = 0.01
+    joint: float = 0.01
+    collision: float = 0.0
+    collision_screen: float = 0.03
     mid_clearance: float = 0.02
     mu: float = 0.5
-    yaw_friction: float = 0.9
+    yaw_friction: float = 0.85
 
 
 @dataclass(frozen=True)
@@ -92,13 +110,17 @@ class References:
     Attributes:
         t: (K,) [s] knot times.
         contact: (K, 2) bool [left, right] (True at a STEP's t0 and tf, False strictly inside).
-        sole_pos: (2, K, 3) [m] world sole-centre positions [left, right].
+        sole_pos: (2, K, 3) [m] world sole-centre positions [left, right] (the dancer's,
+            scaled: stance poses and the swing path of eqs. 6-9).
         sole_rot: (2, K, 3, 3) world sole rotations.
+        stance: (K, 2, 3) [m, m, rad] planar pose (x, y, yaw) of each foot's current (or, while
+            it swings, next) stance in the dancer's plan; yaw unwrapped per foot.
         waist_z: (K,) [m] root height.
         waist_yaw: (K,) [rad] root yaw.
         waist_xy: (K, 2) [m] horizontal waist reference (eq. 10; warm start only).
-        q_nominal: (K, nq) full configurations by leg IK on the references (nominal of the
-            tangent-space variables and warm start).
+        q_nominal: (K, nq) full configurations: leg IK on the references, upper body from the
+            retargeted trajectory (nominal of the tangent-space variables and warm start).
+        driven_v, driven_a: (K, n_driven) [rad/s, rad/s^2] rates of the driven upper-body joints.
         ik_converged: (K,) bool.
     """
 
@@ -106,11 +128,29 @@ class References:
     contact: np.ndarray
     sole_pos: np.ndarray
     sole_rot: np.ndarray
+    stance: np.ndarray
     waist_z: np.ndarray
     waist_yaw: np.ndarray
     waist_xy: np.ndarray
     q_nominal: np.ndarray
+    driven_v: np.ndarray
+    driven_a: np.ndarray
     ik_converged: np.ndarray
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """A fixed initial state (the junction with a previous window).
+
+    Attributes:
+        q: (nq,) full configuration; v, a: (nv,) full tangent velocity / acceleration.
+        stance: (2, 3) [m, m, rad] planar stance poses [left, right].
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    stance: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -126,9 +166,16 @@ class DanceProblem:
         landing_knots: {knot index: STEP} the knots at a STEP's tf.
         mid_knots: knot indices at a STEP's mid time t1.
         refs: :class:`References` at the knots.
-        q_upper_ref: (nq,) full configuration whose non-optimised joints (everything but the
-            root, the 12 leg joints and the torso yaw) are held (this slice: constant).
+        q_upper_ref: (nq,) full configuration holding the joints that neither are optimised
+            nor move in the upper-body trajectory (grippers, a still head...).
         free_joints: names of the optimised joints (legs, then torso yaw).
+        driven_joints: upper-body joints following the retargeted trajectory (parameters of
+            the problem, their motion enters the momentum).
+        upper: (t (M,) [s], q (M, n_ub) [rad]) the retargeted upper body in
+            ``robot.upper_body_joints`` order, interpolated by a cubic spline (None: standing).
+        landing: ``"free"`` (landing poses are variables with the ``landing`` costs) or
+            ``"fixed"`` (the dancer's landing poses are constraints).
+        initial: fixed first-knot state (window junction) or None (rest at the reference).
         weights, margins: see :class:`Weights`, :class:`Margins`.
         rest_start, rest_end: zero velocity at the first / last knot.
         solver: ``"ipopt"``.
@@ -145,6 +192,10 @@ class DanceProblem:
     refs: References
     q_upper_ref: np.ndarray
     free_joints: tuple[str, ...]
+    driven_joints: tuple[str, ...] = ()
+    upper: tuple[np.ndarray, np.ndarray] | None = None
+    landing: str = "free"
+    initial: InitialState | None = None
     weights: Weights = field(default_factory=Weights)
     margins: Margins = field(default_factory=Margins)
     rest_start: bool = True
@@ -180,10 +231,22 @@ def _rpy_to_rot(rpy) -> np.ndarray:
     return Rz @ Ry @ Rx
 
 
+def upper_body_spline(upper: tuple[np.ndarray, np.ndarray]):
+    """C2 cubic spline (not-a-knot) of the retargeted upper body ``(t (M,), q (M, n_ub))``;
+    evaluate with ``spline(t, nu)`` for the nu-th derivative. Outside [t_0, t_M-1] it is held
+    (the caller's windows stay inside)."""
+    from scipy.interpolate import CubicSpline
+
+    t, q = (np.asarray(x, float) for x in upper)
+    return CubicSpline(t, q, axis=0)
+
+
 def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None = None, dt_ocp: float = 0.04,
                  weights: Weights | None = None, margins: Margins | None = None,
-                 q_upper_ref: np.ndarray | None = None, solver: str = "ipopt",
-                 solver_options: dict | None = None, rest_start: bool = True, rest_end: bool = True) -> DanceProblem:
+                 upper: tuple[np.ndarray, np.ndarray] | None = None, solver: str = "ipopt",
+                 solver_options: dict | None = None, rest_start: bool = True, rest_end: bool = True,
+                 landing: str = "free", initial: InitialState | None = None,
+                 driven: tuple[str, ...] | None = None) -> DanceProblem:
     """Build a :class:`DanceProblem`: knot grid, references at the knots and the IK nominal.
 
     Args:
@@ -192,32 +255,35 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
         window: (t_start, t_end) [s]; default the span of ``tasks.sequence``.
         dt_ocp: [s] target knot spacing (about 0.02-0.04).
         weights, margins: defaults :class:`Weights`, :class:`Margins`.
-        q_upper_ref: (nq,) upper-body reference (default ``robot.standing_q()``).
-        solver: ``"ipopt"`` (the only one of this slice).
+        upper: retargeted upper body ``(t (M,) [s], q (M, n_ub) [rad])`` in
+            ``robot.upper_body_joints`` order (``Prepared.upper_t``, ``Prepared.upper_q``);
+            None holds the standing upper body.
+        solver: one of :data:`SOLVERS`.
         solver_options: passed to ``casadi.nlpsol``.
         rest_start, rest_end: zero velocity at the first / last knot.
+        landing: one of :data:`LANDING_MODES`.
+        initial: fixed first-knot state (then ``rest_start`` is ignored).
+        driven: the driven upper-body joints (default: those that move in ``upper`` inside
+            the window; windows of one dance pass the dance's set so that they share it).
 
     Raises:
-        ProblemError: empty window, unknown solver, or a wrong ``q_upper_ref`` shape.
+        ProblemError: empty window, unknown solver or landing mode, a wrong ``upper`` shape.
     """
     import pinocchio as pin
 
     from ..robots.leg_ik import solve_legs_trajectory
 
-    if solver != "ipopt":
-        raise ProblemError(f"solver {solver!r} not supported; available: ipopt")
+    if solver not in SOLVERS:
+        raise ProblemError(f"solver {solver!r} not supported; available: {', '.join(SOLVERS)}")
+    if landing not in LANDING_MODES:
+        raise ProblemError(f"landing {landing!r} not supported; available: {', '.join(LANDING_MODES)}")
     seq = tasks.sequence
     if window is None:
         window = (min(t.t0 for t in seq), max(t.tf for t in seq))
     t0, t1 = float(window[0]), float(window[1])
     if not t1 > t0:
         raise ProblemError(f"window must have t_end > t_start, got {window}")
-    bounds = []
-    for task in seq:
-        bounds += [task.t0, task.tf]
-        if isinstance(task, Step):
-            bounds.append(task.mid.t1 if task.mid is not None else 0.5 * (task.t0 + task.tf))
-    knots = knot_grid(t0, t1, dt_ocp, bounds)
+    knots = knot_grid(t0, t1, dt_ocp, task_boundaries(tasks))
     tt = task_trajectories(tasks, robot.execution, knots)
     K = len(knots)
     sole_pos = np.array([tt.sole_pos[s] for s in FEET])
@@ -227,22 +293,40 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
         i = int(np.argmin(abs(knots - t)))
         return i if abs(knots[i] - t) < 1e-9 else None
 
-    landing = {}
+    landing_knots = {}
     mids = []
     for st in tasks.steps:
         i = near(st.tf)
         if i is not None:
-            landing[i] = st
+            landing_knots[i] = st
         j = near(st.mid.t1 if st.mid is not None else 0.5 * (st.t0 + st.tf))
         if j is not None:
             mids.append(j)
+    stance = _stance_plan(tasks, knots, sole_pos, tt)
 
-    q_std = robot.standing_q() if q_upper_ref is None else np.asarray(q_upper_ref, float)
-    if q_std.shape != (robot.nq,):
-        raise ProblemError(f"q_upper_ref must have shape ({robot.nq},), got {q_std.shape}")
+    stand = robot.standing_q()
+    q_std = stand.copy()
+    ubq = np.asarray(robot.upper_body_q, int)
+    driven_out: list[str] = []
+    dv = np.zeros((K, 0))
+    da = np.zeros((K, 0))
+    if upper is not None:
+        ut, uq = (np.asarray(x, float) for x in upper)
+        if uq.ndim != 2 or uq.shape != (len(ut), len(ubq)):
+            raise ProblemError(f"upper body must be (t (M,), q (M, {len(ubq)})), got q {uq.shape}")
+        spl = upper_body_spline((ut, uq))
+        tw = np.linspace(t0, t1, max(2, int(round((t1 - t0) / 0.005)) + 1))
+        span = np.ptp(spl(tw), axis=0)
+        q_std[ubq] = spl(t0)
+        if driven is None:
+            cols = [j for j, name in enumerate(robot.upper_body_joints)
+                    if name != robot.torso_yaw_joint and span[j] > 1e-6]
+        else:
+            cols = [list(robot.upper_body_joints).index(j) for j in driven]
+        driven_out = [robot.upper_body_joints[j] for j in cols]
+        qk, dv, da = spl(knots), spl(knots, 1)[:, cols], spl(knots, 2)[:, cols]
     # nominal base: the standing root offset (relative to the feet midpoint) rotated by the
     # waist yaw, at the reference height
-    stand = robot.standing_q()
     off = stand[:2]  # standing root xy relative to the standing soles' midpoint (the origin)
     bases, feet = [], []
     for k in range(K):
@@ -251,12 +335,54 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
         xy = tt.waist_xy[k] + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
         bases.append(pin.SE3(_rpy_to_rot([0.0, 0.0, y]), np.array([xy[0], xy[1], tt.waist_z[k]])))
         feet.append({side: pin.SE3(sole_rot[i, k], sole_pos[i, k]) for i, side in enumerate(FEET)})
-    q0 = q_std.copy()
-    q0[robot.leg_q.reshape(-1)] = stand[robot.leg_q.reshape(-1)]
-    Q, infos = solve_legs_trajectory(robot, q0, bases, feet)
-    refs = References(knots, tt.contact.copy(), sole_pos, sole_rot, tt.waist_z.copy(), tt.waist_yaw.copy(),
-                      tt.waist_xy.copy(), Q, np.array([bool(i["converged"]) for i in infos]))
+    Q, infos = solve_legs_trajectory(robot, q_std.copy(), bases, feet)
+    if upper is not None:
+        Q[:, ubq] = qk
+        Q[:, robot.torso_yaw_q] = qk[:, list(robot.upper_body_joints).index(robot.torso_yaw_joint)]
+    refs = References(knots, tt.contact.copy(), sole_pos, sole_rot, stance, tt.waist_z.copy(), tt.waist_yaw.copy(),
+                      tt.waist_xy.copy(), Q, dv, da, np.array([bool(i["converged"]) for i in infos]))
     free = tuple(robot.leg_joints["left"]) + tuple(robot.leg_joints["right"]) + (robot.torso_yaw_joint,)
-    return DanceProblem(robot, tasks, (t0, t1), float(dt_ocp), knots, landing, tuple(mids), refs, q_std, free,
-                        weights or Weights(), margins or Margins(), rest_start, rest_end, solver,
+    return DanceProblem(robot, tasks, (t0, t1), float(dt_ocp), knots, landing_knots, tuple(mids), refs, q_std, free,
+                        tuple(driven_out), None if upper is None else (np.asarray(upper[0], float), np.asarray(upper[1], float)),
+                        landing, initial, weights or Weights(), margins or Margins(), rest_start, rest_end, solver,
                         dict(solver_options or {}))
+
+
+def task_boundaries(tasks: TaskSequence) -> list[float]:
+    """[s] every task's t0 and tf, every STEP's mid time t1 (the half time without a
+    mid-point) and every STAND's half time (where windows may join, see
+    :func:`ocp_dance.ocp.windows.plan_windows`): the times that must be knots."""
+    out = []
+    for task in tasks.sequence:
+        out += [task.t0, task.tf]
+        if isinstance(task, Step):
+            out.append(task.mid.t1 if task.mid is not None else 0.5 * (task.t0 + task.tf))
+        elif isinstance(task, Stand):
+            out.append(0.5 * (task.t0 + task.tf))
+    return out
+
+
+def _stance_plan(tasks: TaskSequence, knots: np.ndarray, sole_pos: np.ndarray, tt) -> np.ndarray:
+    """(K, 2, 3) planar stance pose of each foot at each knot: the current stance while in
+    contact, the STEP's landing pose while swinging (yaw unwrapped per foot)."""
+    K = len(knots)
+    out = np.zeros((K, 2, 3))
+    for i, side in enumerate(FEET):
+        yaw = np.unwrap(np.array([tt.sole_rpy[side][k][2] for k in range(K)]))
+        out[:, i, 0:2] = sole_pos[i, :, 0:2]
+        out[:, i, 2] = yaw
+        for st in tasks.steps:
+            if st.foot != side:
+                continue
+            inside = (knots > st.t0) & (knots < st.tf)
+            if not inside.any():
+                continue
+            land = np.where(knots >= st.tf)[0]
+            if len(land):
+                out[inside, i] = out[land[0], i]
+            else:  # the window ends inside the swing: target the dancer's landing
+                k0 = int(np.argmax(inside))
+                prev = out[max(k0 - 1, 0), i, 2]
+                out[inside, i, 0:2] = np.asarray(st.r_f, float)[:2]
+                out[inside, i, 2] = prev + math.remainder(float(st.yaw_f) - prev, 2 * math.pi)
+    return out

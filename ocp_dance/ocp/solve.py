@@ -22,13 +22,17 @@ from ..baseline.processors import task_trajectories
 from ..errors import OcpDanceError
 from ..motion import Motion
 from .problem import DanceProblem
-from .transcription import GRAVITY, Nlp, transcribe
+from .transcription import GRAVITY, Nlp, c2_displacement, pyramid_rays, transcribe
 
 __all__ = ["NoSolutionFound", "SolveResult", "solve", "to_motion"]
 
-#: Default IPOPT options (exact Hessian, MUMPS).
+#: Default IPOPT options (exact Hessian, MUMPS). The "acceptable" stop (10 iterations in a
+#: row with optimality error <= 1e-4 and constraint violation <= 1e-8) cuts IPOPT's long end
+#: game of tiny steps on the cost; success is decided by the re-checked violations anyway.
 IPOPT_DEFAULTS = {"linear_solver": "mumps", "hessian_approximation": "exact", "tol": 1e-6,
-                  "constr_viol_tol": 1e-8, "acceptable_iter": 0, "max_iter": 300, "print_level": 0,
+                  "constr_viol_tol": 1e-8, "acceptable_iter": 10, "acceptable_tol": 1e-4,
+                  "acceptable_constr_viol_tol": 1e-8, "acceptable_dual_inf_tol": 1e-2,
+                  "acceptable_compl_inf_tol": 1e-6, "max_iter": 300, "print_level": 0,
                   "mu_strategy": "adaptive", "bound_relax_factor": 0.0}
 
 
@@ -45,19 +49,24 @@ class SolveResult:
     """Outcome of :func:`solve`.
 
     Attributes:
-        problem, nlp: the inputs.
+        problem, nlp: the inputs (``nlp``: the last transcription, after collision rounds).
         success: the solver converged AND every re-checked group is below ``tol_check``.
-        solver_success: IPOPT's own flag; status: its return status string.
-        iterations: IPOPT iterations.
-        build_time, solve_time: [s] transcription (+ solver construction) and IPOPT times.
-        violations: {group: worst violation} re-computed from x (units of GROUPS).
+        solver_success: the solver's own flag; status: its return status string.
+        iterations: solver iterations (all collision rounds).
+        build_time, solve_time: [s] transcription (+ solver construction) and solver times.
+        violations: {group: worst violation} re-computed from x (units of GROUPS), plus the
+            numeric-Pinocchio re-checks and ``self_collision_all`` (every pair, every knot).
         violated: names of groups whose worst violation exceeds ``tol_check``, worst first.
         cost: final cost; cost_terms: {term: value}.
-        t: (K,) [s] knots; q (K, nq) full configurations; v, a (K, nv_r) reduced tangent
-            velocity / acceleration; forces (K, 2, 4, 3) [N] corner forces (world axes).
-        x: (n_x,) the returned iterate (IPOPT's last iterate on failure).
+        t: (K,) [s] knots; q (K, nq) full configurations; q_reduced (K, nq_t) twin
+            configurations; v, a (K, nv_t) twin tangent velocity / acceleration (driven rows
+            from the spline); forces (K, 2, 4, 3) [N] corner forces (world axes);
+            stance (K, 2, 3) [m, m, rad] solved stance poses.
+        x: (n_x,) the returned iterate (the solver's last iterate on failure).
+        best_x, best_violation: the iterate of smallest constraint violation met during the
+            solve and that violation (max over g and bounds).
         tol_check: [units of the groups] threshold of ``violated``.
-        stats: IPOPT wall times per evaluation kind [s].
+        stats: timings per evaluation kind [s], collision rounds, sizes.
     """
 
     problem: DanceProblem
@@ -78,7 +87,10 @@ class SolveResult:
     v: np.ndarray
     a: np.ndarray
     forces: np.ndarray
+    stance: np.ndarray
     x: np.ndarray
+    best_x: np.ndarray | None = None
+    best_violation: float = float("inf")
     tol_check: float = 1e-6
     stats: dict[str, Any] = field(default_factory=dict)
 
@@ -89,6 +101,49 @@ class SolveResult:
         if self.violated:
             s += "; violated: " + ", ".join(f"{g} ({self.violations[g]:.3g})" for g in self.violated)
         return s
+
+
+class _BestIterate(ca.Callback):
+    """IPOPT iteration callback keeping the iterate of smallest constraint violation."""
+
+    def __init__(self, nx: int, ng: int, lbx, ubx, lbg, ubg):
+        ca.Callback.__init__(self)
+        self.nx, self.ng = nx, ng
+        self.bounds = (np.asarray(lbx), np.asarray(ubx), np.asarray(lbg), np.asarray(ubg))
+        self.best_x, self.best = None, float("inf")
+        self.construct("best_iterate", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        n = ca.nlpsol_out(i)
+        if n in ("f",):
+            return ca.Sparsity.dense(1)
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        x = np.asarray(arg[0]).reshape(-1)
+        g = np.asarray(arg[2]).reshape(-1)
+        lbx, ubx, lbg, ubg = self.bounds
+        viol = max(0.0, float(np.max(lbx - x, initial=0)), float(np.max(x - ubx, initial=0)),
+                   float(np.max(lbg - g, initial=0)), float(np.max(g - ubg, initial=0)))
+        if viol <= self.best:
+            self.best, self.best_x = viol, x.copy()
+        return [0]
 
 
 def check_violations(nlp: Nlp, xval: np.ndarray) -> dict[str, float]:
@@ -105,19 +160,23 @@ def check_violations(nlp: Nlp, xval: np.ndarray) -> dict[str, float]:
     return out
 
 
-def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, F: np.ndarray) -> dict[str, float]:
+def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, F: np.ndarray,
+                      stance: np.ndarray) -> dict[str, float]:
     """Integration gaps and centroidal dynamics residual re-computed with numeric Pinocchio
-    on the reduced model: max |difference(q_k+1, integrate(q_k, v h + a h^2/2))| [m, rad] and
+    on the twin's model (free + driven joints; tangent v, a (K, nv_t) with the driven rows):
+    max |difference(q_k+1, integrate(q_k, d(h)))| over the free rows [m, rad] and
     max |sum f - (dh_lin + m g)|, |sum (p - c) x f - dh_ang| divided by m g [-, m]."""
     model = nlp.twin.model
     data = model.createData()
+    fr = nlp.tv_free
     gap = 0.0
     for k, hk in enumerate(nlp.h):
-        pred = pin.integrate(model, qr[k], v[k] * hk + a[k] * hk ** 2 / 2)
-        gap = max(gap, float(np.max(np.abs(pin.difference(model, qr[k + 1], pred)))))
-        gap = max(gap, float(np.max(np.abs(v[k + 1] - v[k] - a[k] * hk))))
+        d = np.zeros(model.nv)
+        d[fr] = c2_displacement(v[k, fr], a[k, fr], a[k + 1, fr], hk, hk)
+        pred = pin.integrate(model, qr[k], d)
+        gap = max(gap, float(np.max(np.abs(pin.difference(model, qr[k + 1], pred)[fr]))))
+        gap = max(gap, float(np.max(np.abs(v[k + 1, fr] - v[k, fr] - hk * (a[k, fr] + a[k + 1, fr]) / 2))))
     mg = nlp.twin.mass * GRAVITY
-    refs = nlp.problem.refs
     dyn = 0.0
     for k in range(len(qr)):
         dh = pin.computeCentroidalMomentumTimeVariation(model, data, qr[k], v[k], a[k])
@@ -125,8 +184,10 @@ def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, F:
         ftot = np.zeros(3)
         mom = np.zeros(3)
         for i in range(2):
+            Rs = _rz(stance[k, i, 2])
+            ps = np.array([stance[k, i, 0], stance[k, i, 1], 0.0])
             for j in range(4):
-                p = refs.sole_pos[i, k] + refs.sole_rot[i, k] @ nlp.corners[j]
+                p = ps + Rs @ nlp.corners[j]
                 ftot += F[k, i, j]
                 mom += np.cross(p - c, F[k, i, j])
         r_lin = ftot - (dh.linear + np.array([0, 0, mg]))
@@ -135,9 +196,17 @@ def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, F:
     return {"pinocchio_integration_gap": gap, "pinocchio_dynamics": dyn}
 
 
+def _rz(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, derivatives: str = "structured",
+          x0: np.ndarray | None = None, collision_rounds: int = 3, progress=None, codegen: bool = False,
           **options) -> SolveResult:
-    """Solve with IPOPT (exact Hessian, MUMPS).
+    """Solve with IPOPT (exact Hessian, MUMPS), then re-check every pair of leg proxies at
+    every knot; pairs that came closer than the margin without being constrained are added
+    and the problem is re-solved from the solution (at most ``collision_rounds`` times).
 
     Args:
         problem_or_nlp: a DanceProblem (transcribed here) or an Nlp.
@@ -145,64 +214,124 @@ def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, derivativ
         derivatives: ``"structured"`` (default): the Nlp's exact Jacobian and Lagrangian
             Hessian assembled from per-knot SX derivatives; ``"expand"``: CasADi expands the
             whole NLP to SX and differentiates it (same values, much slower to build).
+        x0: (n_x,) initial guess (default the Nlp's: the nominal).
+        collision_rounds: re-solves allowed for missed collision pairs.
+        progress: callable(str) for one line per round, or None.
+        codegen: compile the derivative functions when transcribing a DanceProblem here.
         **options: IPOPT options overriding :data:`IPOPT_DEFAULTS` and the problem's.
 
     Returns:
         :class:`SolveResult` (check ``success``; never raises on non-convergence).
     """
+    from .transcription import screen_collision_pairs
+
+    say = progress or (lambda s_: None)
     t0 = time.perf_counter()
-    nlp = transcribe(problem_or_nlp) if isinstance(problem_or_nlp, DanceProblem) else problem_or_nlp
+    nlp = (transcribe(problem_or_nlp, codegen=codegen) if isinstance(problem_or_nlp, DanceProblem)
+           else problem_or_nlp)
+    build = nlp.build_time
     P = nlp.problem
     ipopt = dict(IPOPT_DEFAULTS)
     ipopt.update(P.solver_options.get("ipopt", {}))
     ipopt.update(options)
-    if derivatives == "structured":
-        opts = {"ipopt": ipopt, "print_time": False, "expand": False,
-                "hess_lag": nlp.functions["hess_lag"], "jac_g": nlp.functions["jac_g"]}
-    elif derivatives == "expand":
-        opts = {"ipopt": ipopt, "print_time": False, "expand": True}
-    else:
-        raise ValueError(f"derivatives must be 'structured' or 'expand', got {derivatives!r}")
-    solver = ca.nlpsol("ocp", "ipopt", {"x": nlp.x, "f": nlp.f, "g": nlp.g}, opts)
-    build = (nlp.build_time if not isinstance(problem_or_nlp, DanceProblem) else 0.0) + time.perf_counter() - t0
-    t1 = time.perf_counter()
-    sol = solver(x0=nlp.x0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
-    solve_time = time.perf_counter() - t1
-    st = solver.stats()
-    xval = np.asarray(sol["x"]).reshape(-1)
+    iters, solve_time, rounds = 0, 0.0, 0
+    timing: dict[str, float] = {}
+    xstart = nlp.x0 if x0 is None else np.clip(np.asarray(x0, float), nlp.lbx, nlp.ubx)
+    while True:
+        t_b = time.perf_counter()
+        best = _BestIterate(len(nlp.lbx), len(nlp.lbg), nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg)
+        if derivatives == "structured":
+            opts = {"ipopt": ipopt, "print_time": False, "expand": False, "iteration_callback": best,
+                    "hess_lag": nlp.functions["hess_lag"], "jac_g": nlp.functions["jac_g"],
+                    "grad_f": nlp.functions["grad_f"], "no_nlp_grad": True}
+        elif derivatives == "expand":
+            opts = {"ipopt": ipopt, "print_time": False, "expand": True, "iteration_callback": best}
+        else:
+            raise ValueError(f"derivatives must be 'structured' or 'expand', got {derivatives!r}")
+        solver = ca.nlpsol("ocp", "ipopt", {"x": nlp.x, "f": nlp.f, "g": nlp.g}, opts)
+        build += time.perf_counter() - t_b
+        t1 = time.perf_counter()
+        sol = solver(x0=xstart, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+        solve_time += time.perf_counter() - t1
+        st = solver.stats()
+        iters += int(st.get("iter_count", 0))
+        for k_, v_ in st.items():
+            if k_.startswith("t_wall"):
+                timing[k_] = timing.get(k_, 0.0) + float(v_)
+        xval = np.asarray(sol["x"]).reshape(-1)
+        res = _result(nlp, xval, sol, st, tol_check)
+        if not res.solver_success or rounds >= collision_rounds or nlp.proxies is None or not len(nlp.proxies.pairs):
+            break
+        miss = [kp for kp in screen_collision_pairs(P, nlp.proxies, res.q, P.margins.collision - 1e-4)
+                if kp not in set(nlp.coll_pairs)]
+        if not miss:
+            break
+        rounds += 1
+        say(f"self-collision: {len(miss)} (knot, pair) below the margin were not constrained; re-solving "
+            f"with them (round {rounds})")
+        t_b = time.perf_counter()
+        nlp = transcribe(P, coll_pairs=tuple(nlp.coll_pairs) + tuple(miss), proxies=nlp.proxies, codegen=nlp.codegen)
+        build += time.perf_counter() - t_b
+        xstart = xval
+    res.iterations, res.build_time, res.solve_time = iters, build, solve_time
+    res.best_x, res.best_violation = best.best_x, best.best
+    res.stats = {"t_wall": timing, "collision_rounds": rounds, "n_collision_pairs": len(nlp.coll_pairs),
+                 "n_x": int(len(nlp.lbx)), "n_g": int(len(nlp.lbg)), "n_knots": P.n_knots,
+                 "total_s": time.perf_counter() - t0}
+    return res
 
+
+def _result(nlp: Nlp, xval: np.ndarray, sol, st, tol_check: float) -> SolveResult:
+    """The SolveResult of x (violations re-computed, Pinocchio re-checks, trajectories)."""
+    P = nlp.problem
     viol = check_violations(nlp, xval)
     K = P.n_knots
     dq = nlp.block(xval, "dq")
-    v = nlp.block(xval, "v").T
-    a = nlp.block(xval, "a").T
-    fsc = nlp.block(xval, "f").T
+    nv_t = nlp.twin.nv
+    v = nlp.vd.T.copy()
+    a = nlp.ad.T.copy()
+    v[:, nlp.tv_free] = nlp.block(xval, "v").T
+    a[:, nlp.tv_free] = nlp.block(xval, "a").T
+    lam = nlp.block(xval, "f").T.reshape(K, 2, 4, 4)
+    fsc = np.einsum("ce,kije->kijc", pyramid_rays(P.margins.mu), lam)
+    stance = nlp.block(xval, "s").T.reshape(K, 2, 3)
     mg = nlp.twin.mass * GRAVITY
-    F = fsc.reshape(K, 2, 4, 3) * mg
-    qr = np.array([pin.integrate(nlp.twin.model, nlp.q_nom[:, k], dq[:, k]) for k in range(K)])
-    viol.update(_pinocchio_checks(nlp, qr, v, a, F))
+    F = fsc * mg
+    qr = np.zeros((K, nlp.twin.nq))
+    for k in range(K):
+        d = np.zeros(nv_t)
+        d[nlp.tv_free] = dq[:, k]
+        qr[k] = pin.integrate(nlp.twin.model, nlp.q_nom[:, k], d)
+    viol.update(_pinocchio_checks(nlp, qr, v, a, F, stance))
     qfull = np.tile(P.q_upper_ref, (K, 1))
     qfull[:, nlp.q_idx] = qr
+    if nlp.proxies is not None and len(nlp.proxies.pairs):
+        from ..robots.proxies import sphere_distances
+
+        dmin = min(float(np.min(sphere_distances(P.robot, nlp.proxies, qq))) for qq in qfull)
+        viol["self_collision_all"] = max(0.0, P.margins.collision - dmin)
     terms = {n: float(ca.Function("c", [nlp.x], [e])(xval)) for n, e in nlp.cost_terms.items()}
     violated = sorted((g for g, val in viol.items() if val > tol_check), key=lambda g: -viol[g])
     solver_ok = bool(st.get("success", False))
     return SolveResult(P, nlp, solver_ok and not violated, solver_ok, str(st.get("return_status")),
-                       int(st.get("iter_count", -1)), build, solve_time, viol, violated,
-                       float(sol["f"]), terms, P.knots.copy(), qfull, qr, v, a, F, xval, tol_check,
-                       {"t_wall_total": {k: float(v_) for k, v_ in st.items() if k.startswith("t_wall")}})
+                       int(st.get("iter_count", -1)), nlp.build_time, 0.0, viol, violated,
+                       float(sol["f"]), terms, P.knots.copy(), qfull, qr, v, a, F, stance, xval, tol_check=tol_check)
 
 
 def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False) -> Motion:
     """Sample the transcription's interpolant every ``dt`` [s] into a Motion (method "ocp").
 
-    On [t_k, t_k+1], ``q(t_k + s) = integrate(q_k, v_k s + a_k s^2 / 2)`` (reduced model),
-    the other joints held at ``problem.q_upper_ref``. ``contact`` comes from the task
-    processors on the dense grid; ``zmp_ref`` is the CoP of the solved corner forces,
+    On [t_k, t_k+1] the free joints follow ``integrate(q_k, d(s))`` with the C2 displacement
+    :func:`~ocp_dance.ocp.transcription.c2_displacement`; the driven upper-body joints follow
+    their spline; the others are held at ``problem.q_upper_ref``. ``contact`` comes from the
+    task processors on the dense grid; ``zmp_ref`` is the CoP of the solved corner forces,
     linearly interpolated between knots.
 
     Raises:
         NoSolutionFound: the result is not a success (unless ``allow_failed``).
     """
+    from .problem import upper_body_spline
+
     if not result.success and not allow_failed:
         raise NoSolutionFound(result)
     P, nlp = result.problem, result.nlp
@@ -212,23 +341,33 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
     n = int(round((t1 - t0) / dt)) + 1
     t = t0 + dt * np.arange(n)
     knots = P.knots
+    fr = nlp.tv_free
     Q = np.tile(P.q_upper_ref, (n, 1))
     for i, tt in enumerate(t):
         k = int(np.clip(np.searchsorted(knots, tt, side="right") - 1, 0, len(knots) - 2))
-        s = min(max(tt - knots[k], 0.0), knots[k + 1] - knots[k])
-        qr = pin.integrate(model, result.q_reduced[k], result.v[k] * s + result.a[k] * s ** 2 / 2)
-        Q[i, nlp.q_idx] = qr
+        hk = knots[k + 1] - knots[k]
+        s = min(max(tt - knots[k], 0.0), hk)
+        d = np.zeros(model.nv)
+        d[fr] = c2_displacement(result.v[k, fr], result.a[k, fr], result.a[k + 1, fr], hk, s)
+        Q[i, nlp.q_idx] = pin.integrate(model, result.q_reduced[k], d)
+    if P.upper is not None and len(P.driven_joints):
+        spl = upper_body_spline(P.upper)
+        ub = list(robot.upper_body_joints)
+        cols = [ub.index(j) for j in P.driven_joints]
+        qs = robot.model.idx_qs
+        Q[:, [qs[robot.model.getJointId(j)] for j in P.driven_joints]] = spl(t)[:, cols]
     tt = task_trajectories(P.tasks, robot.execution, t)
     # CoP of the knot forces (floor ZMP of the contact wrench), interpolated
     cop_k = np.zeros((len(knots), 2))
     for k in range(len(knots)):
         fz, m = 0.0, np.zeros(2)
         for i in range(2):
+            Rs = _rz(result.stance[k, i, 2])
             for j in range(4):
-                p = P.refs.sole_pos[i, k] + P.refs.sole_rot[i, k] @ nlp.corners[j]
+                p = result.stance[k, i, 0:2] + (Rs @ nlp.corners[j])[:2]
                 f = result.forces[k, i, j]
                 fz += f[2]
-                m += p[:2] * f[2]
+                m += p * f[2]
         cop_k[k] = m / fz if fz > 1e-9 else np.nan
     zmp = np.column_stack([np.interp(t, knots, cop_k[:, 0]), np.interp(t, knots, cop_k[:, 1])])
     stats = {"success": result.success, "status": result.status, "iterations": result.iterations,

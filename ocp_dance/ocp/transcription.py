@@ -1,37 +1,54 @@
 """Direct multiple-shooting transcription of a :class:`~ocp_dance.ocp.problem.DanceProblem`.
 
-Reduced model: the root (free-flyer), the 12 leg joints and the torso yaw move (nq_r = 20,
-nv_r = 19 on Talos); every other joint is frozen at ``problem.q_upper_ref``.
+Model: the root (free-flyer), the 12 leg joints and the torso yaw are optimised ("free",
+nv_f = 19 on Talos); the upper-body joints that move in the retargeted trajectory are
+"driven": their q, v, a at the knots are parameters from a C2 spline of that trajectory and
+their motion enters the centroidal momentum; every other joint is frozen at
+``problem.q_upper_ref``. The CasADi twin is built on the free + driven sub-model.
 
 Decision variables (named blocks of rows of ``Z`` (n_z, K), ``x = vec(Z)`` knot-major):
 
-* ``dq`` (nv_r, K): tangent offset of the reduced configuration around the nominal,
+* ``dq`` (nv_f, K): tangent offset of the free configuration around the nominal,
   ``q_k = integrate(q_nom_k, dq_k)``.
-* ``v`` (nv_r, K) [m/s, rad/s], ``a`` (nv_r, K) [m/s^2, rad/s^2]: Pinocchio tangent
-  velocity / acceleration at the knots; ``a_k`` is held constant on [t_k, t_k+1].
-* ``f`` (24, K) [in m g]: per foot [left, right] 4 corner forces (3 each, world axes) divided
-  by the body weight m g, acting at the corners of the sole rectangle shrunk by
-  ``margins.cop``.
+* ``v`` (nv_f, K) [m/s, rad/s], ``a`` (nv_f, K) [m/s^2, rad/s^2]: Pinocchio tangent
+  velocity / acceleration at the knots.
+* ``f`` (32, K) [in m g]: per foot [left, right] and sole corner, 4 non-negative weights of
+  the edge rays of the inscribed friction pyramid (:func:`pyramid_rays`), so a corner force
+  is ``rays @ lam`` (world axes, divided by the body weight m g) acting at the corner of the
+  sole rectangle shrunk by ``margins.cop`` placed at the foot's stance pose ``s``. The
+  friction cone and the positive normal force are then simple bounds ``lam >= 0``: unlike
+  the 4 facet inequalities per corner, they stay linearly independent when a corner
+  unloads (the apex of the pyramid), which keeps IPOPT's end game short.
+* ``s`` (6, K) [m, m, rad]: planar stance pose (x, y, yaw) [left; right] of each foot: where
+  it stands, or, while it swings, where it will land. ``s`` is held from knot to knot
+  (group ``stance_hold``) except across a lift-off, so each STEP's landing pose is one
+  variable with the ``landing`` costs to the dancer's (with ``problem.landing == "fixed"`` it is
+  bounded to the dancer's): this is the paper's landing-position refinement, inside the NLP.
 
-Integration (group ``integration``), on the manifold, with h_k = t_k+1 - t_k::
+Interpolant (group ``integration``), C2 in time: on [t_k, t_k+1] with h = t_k+1 - t_k the
+tangent acceleration is linear from a_k to a_k+1, so with ``d(s) = v_k s + a_k s^2/2 +
+(a_k+1 - a_k) s^3/(6 h)``::
 
-    q_k+1 = integrate(q_k, v_k h + a_k h^2 / 2)   (compared by a 19-dim error: position,
-                                                    vec(conj(quat) quat'), joints)
-    v_k+1 = v_k + a_k h
+    q(t_k + s) = integrate(q_k, d(s)),   q_k+1 = q(t_k + h),   v_k+1 = v_k + h (a_k + a_k+1)/2
 
-so the interpolant ``q(t_k + s) = integrate(q_k, v_k s + a_k s^2/2)`` is continuous and is the
-one :func:`ocp_dance.ocp.solve.to_motion` samples.
+(compared by a 19-dim error: position, vec(conj(quat) quat'), joints). Accelerations, hence
+the momentum rate and the ZMP, are continuous, so the dynamics enforced at the knots hold
+between them up to the interpolant's curvature; :func:`ocp_dance.ocp.solve.to_motion` samples
+this same interpolant and the evaluator re-checks the dense output.
 
-Dynamics (group ``centroidal_dynamics``) are enforced at the knots with the twin's
-``com_h_hdot_fn(q_k, v_k, a_k)``; the forces of knot k may load the feet in contact *inside*
-[t_k, t_k+1] (where a_k acts), so the knot at a lift-off already balances on the support foot.
-Forces act at the corners of the *reference* sole (the support pose constraints hold the
-soles there). Costs are named terms (:data:`COST_TERMS`) weighted per knot by
+Dynamics (group ``centroidal_dynamics``) at every knot with the twin's
+``com_h_hdot_fn(q_k, v_k, a_k)``. A knot's forces may load only the feet in contact on both
+adjacent intervals: the ZMP is continuous, so at a lift-off and at a landing it must be in
+the support foot; the weight moves between the feet inside double support. Support feet: pose and velocity at the first knot of each
+contact, and at every contact knot the sole acceleration with a Baumgarte drift term
+(``support_acceleration``): pose + velocity at every knot would be redundant with the cubic
+interpolant (LICQ fails and IPOPT stalls), this set is not and holds the sole to < 0.1 mm. Self-collision between the legs: distances between the proxy
+spheres of :func:`ocp_dance.robots.proxies.fit_leg_proxies` >= ``margins.collision`` on the
+screened (knot, pair) set. Costs are named terms (:data:`COST_TERMS`) weighted per knot by
 ``weight * dt_k`` (trapezoid), computed inside the per-knot function.
 
 Constraint groups (``Nlp.g_groups``: name -> slice of g; ``Nlp.bound_groups``: name ->
-(indices of x, lb, ub)) are listed in :data:`GROUPS`. Not in this slice: self-collision
-(``margins.collision`` unused), optimised landing poses, a time-varying upper body.
+(indices of x, lb, ub)) are listed in :data:`GROUPS`.
 """
 
 from __future__ import annotations
@@ -48,29 +65,46 @@ from ..tasks.model import FEET
 from .problem import DanceProblem
 from .twin import CasadiTwin, quat_to_rot
 
-__all__ = ["GROUPS", "Nlp", "transcribe"]
+__all__ = ["COST_TERMS", "GROUPS", "Nlp", "screen_collision_pairs", "transcribe"]
 
 GRAVITY = 9.81
+#: [rad/s] natural frequency of the contact drift stabilisation of ``support_acceleration``.
+BAUMGARTE_W = 10.0
 
 #: Constraint groups and what they mean (units of their residuals).
 GROUPS = {
-    "integration": "manifold Euler integration gaps of q [m, rad] and v [m/s, rad/s]",
+    "integration": "C2 manifold integration gaps of q [m, rad] and v [m/s, rad/s]",
+    "stance_hold": "stance pose s held from knot to knot except across a lift-off [m, rad]",
     "centroidal_dynamics": "sum of corner forces and their moments about the CoM minus the momentum rate [in m g, m g m]",
-    "support_pose": "support soles at their reference pose while in contact [m, rad]",
-    "landing_pose": "swing sole at the landing pose at a STEP's tf [m, rad]",
+    "support_pose": "support soles at their stance pose s at the first knot of a contact [m, rad]",
+    "support_velocity": "support soles at rest at the first knot of a contact [m/s, rad/s]",
+    "support_acceleration": "support soles' acceleration + 2 w velocity + w^2 pose error = 0 at every contact "
+                            "knot (w = BAUMGARTE_W) [m/s^2, rad/s^2]",
+    "landing_pose": "swing sole at its landing pose s at a STEP's tf [m, rad]",
     "landing_velocity": "swing sole velocity zero at touch-down [m/s, rad/s]",
-    "friction_cone": "corner forces in the inscribed friction pyramid (>= 0) [m g]",
+    "friction_cone": "corner forces in the inscribed friction pyramid: ray weights >= 0 (bounds) [m g]",
     "yaw_friction": "per loaded foot |yaw moment about the sole centre| <= yaw_friction mu f_z r_eq (>= 0) [m g m]",
     "swing_above_floor": "swing sole corners at z >= 0 [m]",
     "swing_clearance": "swing sole centre at z >= margins.mid_clearance at t1 [m]",
-    "normal_force": "corner normal forces >= 0 (bounds) [m g]",
+    "self_collision": "leg proxy sphere distances >= margins.collision on the screened (knot, pair) set [m]",
     "no_contact_force": "zero force on a swinging foot (bounds) [m g]",
     "joint_position_limits": "URDF position limits (bounds) [rad]",
     "knee_margin": "knee flexion >= theta_s (bounds) [rad]",
     "joint_velocity_limits": "URDF velocity limits (bounds) [rad/s]",
+    "initial_stance": "first knot's stance poses at the plan's (bounds) [m, rad]",
+    "landing_fixed": "landing poses at the dancer's when problem.landing == 'fixed' (bounds) [m, rad]",
+    "initial_state": "first knot's q, v, a at the previous window's (bounds)",
     "rest_start": "zero velocity at the first knot (bounds)",
     "rest_end": "zero velocity at the last knot (bounds)",
 }
+
+#: Cost terms (order of the per-knot weight parameters).
+COST_TERMS = ("waist_height", "waist_orientation", "swing_position", "swing_orientation", "upper_body",
+              "acceleration", "velocity", "force", "cop", "posture", "landing", "landing_yaw")
+#: Knot residuals stacked (in this order) into the constraint residual r(z_k) (n_r,).
+_CON_OUTPUTS = ("dyn", "sole_err_l", "sole_err_r", "sole_vel_l", "sole_vel_r", "sole_acc_l", "sole_acc_r",
+                "corner_z_l", "corner_z_r",
+                "sole_z", "yaw_l", "yaw_r")
 
 
 @dataclass
@@ -79,20 +113,24 @@ class Nlp:
 
     Attributes:
         problem: the DanceProblem.
-        twin: reduced :class:`CasadiTwin`; ``q_idx`` (nq_r,), ``v_idx`` (nv_r,) its indices
-            into the full q / v.
+        twin: :class:`CasadiTwin` of the free + driven sub-model; ``q_idx`` (nq_t,),
+            ``v_idx`` (nv_t,) its indices into the full q / v; ``tq_free``, ``tv_free`` the
+            free entries and ``tq_drv``, ``tv_drv`` the driven ones (indices into the twin's
+            q / v).
         x: MX (n_x,) decision vector; ``lbx``, ``ubx``, ``x0`` (n_x,) numpy.
         f: MX cost; ``cost_terms``: {name: MX} the weighted terms (sum = f).
         g: MX (n_g,) constraints; ``lbg``, ``ubg`` (n_g,).
         x_blocks: {name: (slice of the rows of one knot's z, (rows, K))}; x is knot-major.
-        g_groups: {name: slice of g}.
-        bound_groups: {name: (indices of x, lb, ub)}.
-        q_nom: (nq_r, K) nominal reduced configurations.
+        g_groups: {name: slice of g}; bound_groups: {name: (indices of x, lb, ub)}.
+        q_nom: (nq_t, K) nominal twin configurations (driven entries: the spline's).
+        vd, ad: (nv_t, K) driven parts of v and a (zero on the free rows).
         h: (K-1,) [s] interval lengths.
         corners: (4, 3) [m] force application points in the sole-centre frame (the sole
             rectangle shrunk by ``margins.cop``).
-        functions: per-knot ``knot`` (z, par) and per-interval ``interval`` SX functions, and the
-            assembled ``hess_lag`` / ``jac_g`` (casadi.nlpsol signatures).
+        proxies: the legs' :class:`~ocp_dance.robots.proxies.LegProxies` (or None);
+            coll_pairs: (knot, pair) indices constrained by ``self_collision``.
+        functions: per-knot ``knot`` (z, par) and per-interval ``interval`` SX functions, and
+            the assembled ``hess_lag`` / ``jac_g`` (casadi.nlpsol signatures).
         build_time: [s].
     """
 
@@ -100,6 +138,10 @@ class Nlp:
     twin: CasadiTwin
     q_idx: np.ndarray
     v_idx: np.ndarray
+    tq_free: np.ndarray
+    tv_free: np.ndarray
+    tq_drv: np.ndarray
+    tv_drv: np.ndarray
     x: ca.MX
     lbx: np.ndarray
     ubx: np.ndarray
@@ -113,9 +155,14 @@ class Nlp:
     g_groups: dict
     bound_groups: dict
     q_nom: np.ndarray
+    vd: np.ndarray
+    ad: np.ndarray
     h: np.ndarray
     corners: np.ndarray
+    proxies: object = None
+    coll_pairs: tuple = ()
     build_time: float = 0.0
+    codegen: bool = False
     functions: dict = field(default_factory=dict)
 
     def block(self, xval: np.ndarray, name: str) -> np.ndarray:
@@ -134,9 +181,15 @@ def _rot_err(R_ref, R):
     return 0.5 * _vee(E - E.T)
 
 
-def _config_error(twin: CasadiTwin, qa, qb):
-    """(nv,) error between two reduced configurations: base position difference (world),
-    vec part of conj(quat_a) (x) quat_b, joint differences (zero iff qa == qb)."""
+def _rz(yaw):
+    c, s = ca.cos(yaw), ca.sin(yaw)
+    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+
+
+def _config_error(qa, qb):
+    """(nv,) error between two configurations (free-flyer first, then 1-dof joints): base
+    position difference (world), vec part of conj(quat_a) (x) quat_b, joint differences (zero
+    iff qa == qb)."""
     pa, pb = qa[0:3], qb[0:3]
     xa, xb = qa[3:7], qb[3:7]
     # conj(a) (x) b, vector part: aw*bv - bw*av - av x bv
@@ -145,23 +198,89 @@ def _config_error(twin: CasadiTwin, qa, qb):
     return ca.vertcat(pb - pa, vec, qb[7:] - qa[7:])
 
 
-#: Cost terms (order of the per-knot weight parameters).
-COST_TERMS = ("waist_height", "waist_orientation", "swing_position", "swing_orientation", "upper_body",
-              "acceleration", "velocity", "force", "cop", "posture")
-#: Knot residuals stacked (in this order) into the constraint residual r(z_k) (n_r,).
-_CON_OUTPUTS = ("dyn", "sole_err_l", "sole_err_r", "sole_vel_l", "sole_vel_r", "corner_z_l", "corner_z_r",
-                "fric_l", "fric_r", "yaw_l", "yaw_r")
+def pyramid_rays(mu: float) -> np.ndarray:
+    """(3, 4) edge rays ``(+-mu', +-mu', 1)``, ``mu' = mu / sqrt(2)``, of the friction pyramid
+    ``|f_x|, |f_y| <= mu' f_z`` inscribed in the Coulomb cone of coefficient mu (world axes;
+    the soles are flat in contact)."""
+    m = mu / math.sqrt(2.0)
+    return np.array([[m, m, -m, -m], [m, -m, m, -m], [1.0, 1.0, 1.0, 1.0]])
 
 
-def transcribe(problem: DanceProblem) -> Nlp:
+def c2_displacement(v0, a0, a1, h, s):
+    """Tangent displacement ``v0 s + a0 s^2/2 + (a1 - a0) s^3 / (6 h)`` of the C2 interpolant
+    after s in [0, h] (numpy or CasADi)."""
+    return v0 * s + a0 * (s ** 2 / 2) + (a1 - a0) * (s ** 3 / (6 * h))
+
+
+def _twin_split(problem: DanceProblem):
+    """The free + driven twin and its index maps."""
+    robot = problem.robot
+    twin, q_idx, v_idx = CasadiTwin.reduced(robot.model, tuple(problem.free_joints) + tuple(problem.driven_joints),
+                                            problem.q_upper_ref)
+    model = twin.model
+    tq_free, tv_free, tq_drv, tv_drv = list(range(7)), list(range(6)), [], []
+    for j in range(2, model.njoints):
+        jm = model.joints[j]
+        qs, vs = list(range(jm.idx_q, jm.idx_q + jm.nq)), list(range(jm.idx_v, jm.idx_v + jm.nv))
+        if model.names[j] in problem.free_joints:
+            tq_free += qs
+            tv_free += vs
+        else:
+            tq_drv += qs
+            tv_drv += vs
+    return twin, q_idx, v_idx, *(np.array(x, dtype=int) for x in (tq_free, tv_free, tq_drv, tv_drv))
+
+
+def screen_collision_pairs(problem: DanceProblem, proxies, q_full: np.ndarray, screen: float | None = None,
+                           per_link_pair: int = 2):
+    """(knot, pair) indices to constrain: at each knot of the configurations q_full (K, nq),
+    the ``per_link_pair`` closest sphere pairs of every (left link, right link) whose
+    distance is below ``screen`` [m] (default ``problem.margins.collision_screen``).
+
+    Neighbouring spheres of one link give nearly parallel constraint gradients; keeping them
+    all makes the KKT matrix nearly singular (IPOPT then spends seconds per iteration in
+    MUMPS). The pairs left out are re-checked after the solve (see
+    :func:`ocp_dance.ocp.solve.solve`)."""
+    import pinocchio as pin
+
+    from ..robots.proxies import sphere_distances
+
+    screen = problem.margins.collision_screen if screen is None else screen
+    pairs = np.asarray(proxies.pairs, dtype=int).reshape(-1, 2)
+    links = [(proxies.spheres[i].link, proxies.spheres[j].link) for i, j in pairs]
+    groups: dict = {}
+    for p_, lk in enumerate(links):
+        groups.setdefault(lk, []).append(p_)
+    groups = [np.array(v) for v in groups.values()]
+    data = pin.Data(problem.robot.model)
+    out = []
+    for k in range(len(q_full)):
+        d = sphere_distances(problem.robot, proxies, q_full[k], data=data)
+        for g in groups:
+            close = g[d[g] < screen]
+            if len(close):
+                out += [(k, int(p_)) for p_ in close[np.argsort(d[close])[:per_link_pair]]]
+    return tuple(sorted(out))
+
+
+def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bool = False) -> Nlp:
     """Build the NLP of a DanceProblem (per-knot SX functions, ``map``-ped over the knots).
 
     The decision vector is knot-major: ``x = vec(Z)``, ``Z`` (n_z, K) with rows
-    ``[dq; v; a; f]`` (n_z = 3 nv_r + 24). Besides ``f`` and ``g`` (MX graphs of the mapped
+    ``[dq; v; a; f; s]`` (n_z = 3 nv_f + 38). Besides ``f`` and ``g`` (MX graphs of the mapped
     functions), the Nlp holds the exact constraint Jacobian and Lagrangian Hessian assembled
     from per-knot / per-interval SX derivatives (``functions["jac_g"]``,
     ``functions["hess_lag"]``, in ``casadi.nlpsol``'s signatures), which avoids expanding
     the whole NLP.
+
+    Args:
+        problem: the DanceProblem.
+        coll_pairs: (knot, pair) indices constrained by ``self_collision``; default: screened
+            on the IK nominal (:func:`screen_collision_pairs`).
+        proxies: leg proxies; default :func:`ocp_dance.robots.proxies.fit_leg_proxies`.
+        codegen: compile the per-knot / per-interval derivative functions to C
+            (:func:`ocp_dance.ocp.codegen.compiled`, cached on disk; about 5x faster
+            evaluations after a one-off compile of about a minute per robot and margins).
 
     Returns:
         :class:`Nlp`.
@@ -170,176 +289,64 @@ def transcribe(problem: DanceProblem) -> Nlp:
     robot = problem.robot
     P = problem
     W, M = P.weights, P.margins
-    twin, q_idx, v_idx = CasadiTwin.reduced(robot.model, P.free_joints, P.q_upper_ref)
-    nq, nv = twin.nq, twin.nv
-    nz = 3 * nv + 24
+    if proxies is None:
+        from ..robots.proxies import fit_leg_proxies
+
+        proxies = fit_leg_proxies(robot)
+    kit = _kit(P, proxies, codegen)
+    (twin, q_idx, v_idx, tq_free, tv_free, tq_drv, tv_drv, nq_t, nv_t, nv, nd, nz, mass, mg, nterm, corners_local,
+     o_par, npar, F_knot, names, knot_sizes, row0, n_r, F_int, n_gap, n_int, n_c, fns) = (
+        kit[k] for k in ("twin", "q_idx", "v_idx", "tq_free", "tv_free", "tq_drv", "tv_drv", "nq_t", "nv_t", "nv",
+                         "nd", "nz", "mass", "mg", "nterm", "corners_local", "o_par", "npar", "F_knot", "names",
+                         "knot_sizes", "row0", "n_r", "F_int", "n_gap", "n_int", "n_c", "fns"))
     K = P.n_knots
     h = np.diff(P.knots)
-    mass = twin.mass
-    mg = mass * GRAVITY
     refs = P.refs
-    q_nom = refs.q_nominal[:, q_idx].T.copy()  # (nq, K)
-    nterm = len(COST_TERMS)
-
-    # corners of the shrunk sole in the sole-centre frame (4, 3)
-    L, Wd = robot.sole_size
-    cx, cy = L / 2 - M.cop, Wd / 2 - M.cop
-    corners_local = np.array([[cx, cy, 0], [cx, -cy, 0], [-cx, -cy, 0], [-cx, cy, 0]])
-    full_x, full_y = L / 2, Wd / 2
-    floor_corners = np.array([[full_x, full_y, 0], [full_x, -full_y, 0], [-full_x, -full_y, 0], [-full_x, full_y, 0]])
-
-    # ---------------- per-knot SX function  F_knot(z (nz,), par (npar,))
-    z = ca.SX.sym("z", nz)
-    dq, v, a, fs = z[0:nv], z[nv:2 * nv], z[2 * nv:3 * nv], z[3 * nv:]
-    npar = nq + 6 + 18 + 2 + nterm + 4
-    par = ca.SX.sym("par", npar)
-    qn = par[0:nq]
-    pref = ca.reshape(par[nq:nq + 6], 3, 2)        # sole-centre reference positions [left, right]
-    Rref = ca.reshape(par[nq + 6:nq + 24], 9, 2)   # sole reference rotations (column-major 3x3)
-    wz, wyaw = par[nq + 24], par[nq + 25]
-    wterm = par[nq + 26:nq + 26 + nterm]      # per-term weight x time weight [see Weights]
-    masks = par[nq + 26 + nterm:]             # swing left/right, force-contact left/right (0/1)
-    q = twin.integrate_fn(qn, dq)
-    com, _hm, hdot = twin.com_h_hdot_fn(q, v, a)
-    eps = ca.SX.sym("eps")
-    q_eps = twin.integrate_fn(q, eps * v)
-
-    sole_err, sole_vel, corner_z, fric, cop_mom, yawf = [], [], [], [], [], []
-    # largest torsional friction moment of the sole under uniform pressure: mu f_z r_eq
-    r_eq = equivalent_friction_radius(float(robot.sole_size[0]), float(robot.sole_size[1]))
-    F_tot = ca.SX.zeros(3)
-    Mom = ca.SX.zeros(3)
-    mu_p = M.mu / math.sqrt(2.0)
-    for i, side in enumerate(FEET):
-        place = twin.frame_placement(robot.sole_frames[i])
-        off = ca.DM(robot.sole_offsets[i])
-        pf, Rf = place(q)
-        pc = pf + ca.mtimes(Rf, off)
-        Rr = ca.reshape(Rref[:, i], 3, 3)
-        sole_err.append(ca.vertcat(pc - pref[:, i], _rot_err(Rr, Rf)))
-        pe, Re = place(q_eps)
-        pce = pe + ca.mtimes(Re, off)
-        lin = ca.jacobian(pce, eps)
-        dR = ca.reshape(ca.jacobian(ca.reshape(Re, 9, 1), eps), 3, 3)
-        om = _vee(ca.mtimes(dR, Re.T))
-        sole_vel.append(ca.substitute(ca.vertcat(lin, om), eps, 0))
-        corner_z.append(ca.vertcat(*[(pc + ca.mtimes(Rf, ca.DM(c)))[2] for c in floor_corners]))
-        mom_c = ca.SX.zeros(3)
-        fz_foot = 0
-        for j in range(4):
-            fc = fs[12 * i + 3 * j: 12 * i + 3 * j + 3]
-            rc = ca.mtimes(Rr, ca.DM(corners_local[j]))  # corner about the reference sole centre
-            F_tot += fc
-            Mom += ca.cross(pref[:, i] + rc - com, fc)
-            mom_c += ca.cross(rc, fc)
-            fz_foot += fc[2]
-            fric.append(ca.vertcat(mu_p * fc[2] - fc[0], mu_p * fc[2] + fc[0],
-                                   mu_p * fc[2] - fc[1], mu_p * fc[2] + fc[1]))
-        cop_mom.append(mom_c[0:2])
-        # yaw moment about the vertical through the sole centre (world z; soles flat in contact)
-        lim = M.yaw_friction * M.mu * r_eq * fz_foot
-        yawf.append(ca.vertcat(lim - mom_c[2], lim + mom_c[2]))
-    # dynamics [in m g]: hdot_lin = m g F + m g_vec ; hdot_ang = m g * sum (p - c) x F
-    dyn = ca.vertcat(hdot[0:3] / mg - F_tot - ca.DM([0, 0, -1.0]), hdot[3:6] / mg - Mom)
-    Rb = quat_to_rot(q[3:7])
-    cy_, sy_ = ca.cos(wyaw), ca.sin(wyaw)
-    Rw = ca.vertcat(ca.horzcat(cy_, -sy_, 0), ca.horzcat(sy_, cy_, 0), ca.horzcat(0, 0, 1))
-    torso_i = 7 + list(P.free_joints).index(robot.torso_yaw_joint)
-    term_res = {
-        "waist_height": q[2] - wz,
-        "waist_orientation": _rot_err(Rw, Rb),
-        "swing_position": ca.vertcat(sole_err[0][0:3], sole_err[1][0:3]),
-        "swing_orientation": ca.vertcat(sole_err[0][3:6], sole_err[1][3:6]),
-        "upper_body": q[torso_i] - qn[torso_i],
-        "acceleration": a, "velocity": v, "force": fs,
-        "cop": ca.vertcat(cop_mom[0], cop_mom[1]),
-        "posture": dq,
-    }
-    # swing terms only on a swinging side, cop terms only on a loaded side
-    ct = []
-    for i, name in enumerate(COST_TERMS):
-        r_ = term_res[name]
-        if name in ("swing_position", "swing_orientation", "cop"):
-            n2 = r_.numel() // 2
-            m0 = 2 if name == "cop" else 0
-            ct.append(wterm[i] * (ca.sumsqr(r_[:n2]) * masks[m0] + ca.sumsqr(r_[n2:]) * masks[m0 + 1]))
-        else:
-            ct.append(wterm[i] * ca.sumsqr(r_))
-    ct = ca.vertcat(*ct)
-    knot_out = {
-        "q": q, "dyn": dyn,
-        "sole_err_l": sole_err[0], "sole_err_r": sole_err[1],
-        "sole_vel_l": sole_vel[0], "sole_vel_r": sole_vel[1],
-        "corner_z_l": corner_z[0], "corner_z_r": corner_z[1],
-        "fric_l": ca.vertcat(*fric[:4]), "fric_r": ca.vertcat(*fric[4:]),
-        "yaw_l": yawf[0], "yaw_r": yawf[1],
-        "cost_terms": ct,
-    }
-    names = list(knot_out)
-    F_knot = ca.Function("knot", [z, par], [knot_out[n] for n in names], ["z", "par"], names)
-    r_stack = ca.vertcat(*[knot_out[n] for n in _CON_OUTPUTS])
-    n_r = r_stack.numel()
-    row0 = {}
-    o = 0
-    for n in _CON_OUTPUTS:
-        row0[n] = o
-        o += knot_out[n].numel()
-    sigma = ca.SX.sym("sigma")
-    mu = ca.SX.sym("mu", n_r)
-    lag_k = sigma * ca.sum1(ct) + ca.dot(mu, r_stack)
-    H_knot = ca.Function("H_knot", [z, par, sigma, mu], [ca.hessian(lag_k, z)[0]])
-    J_knot = ca.Function("J_knot", [z, par], [ca.jacobian(r_stack, z)])
-
-    # ---------------- interval function  F_int(z_k, z_k+1, q_nom_k, q_nom_k+1, h)
-    z1 = ca.SX.sym("z1", nz)
-    qn0 = ca.SX.sym("q_nom0", nq)
-    qn1 = ca.SX.sym("q_nom1", nq)
-    hs = ca.SX.sym("h")
-    qa = twin.integrate_fn(qn0, z[0:nv])
-    qb = twin.integrate_fn(qn1, z1[0:nv])
-    v0, a0, v1 = z[nv:2 * nv], z[2 * nv:3 * nv], z1[nv:2 * nv]
-    q_pred = twin.integrate_fn(qa, v0 * hs + a0 * hs ** 2 / 2)
-    gap = ca.vertcat(_config_error(twin, q_pred, qb), v1 - (v0 + a0 * hs))
-    n_gap = gap.numel()
-    F_int = ca.Function("interval", [z, z1, qn0, qn1, hs], [gap])
-    zz = ca.vertcat(z, z1)
-    nu = ca.SX.sym("nu", n_gap)
-    H_int = ca.Function("H_int", [z, z1, qn0, qn1, hs, nu], [ca.hessian(ca.dot(nu, gap), zz)[0]])
-    J_int = ca.Function("J_int", [z, z1, qn0, qn1, hs], [ca.jacobian(gap, zz)])
+    q_nom = refs.q_nominal[:, q_idx].T.copy()  # (nq_t, K)
+    if coll_pairs is None:
+        coll_pairs = screen_collision_pairs(P, proxies, refs.q_nominal)
 
     # ---------------- decision variables (knot-major)
     x = ca.MX.sym("x", nz * K)
     Z = ca.reshape(x, nz, K)
-    rows = {"dq": (0, nv), "v": (nv, 2 * nv), "a": (2 * nv, 3 * nv), "f": (3 * nv, nz)}
+    rows = {"dq": (0, nv), "v": (nv, 2 * nv), "a": (2 * nv, 3 * nv), "f": (3 * nv, 3 * nv + 32),
+            "s": (3 * nv + 32, nz)}
     x_blocks = {n: (slice(r0, r1), (r1 - r0, K)) for n, (r0, r1) in rows.items()}
     n_x = nz * K
 
     # ---------------- contact masks
     contact = refs.contact  # (K, 2) kinematic contact at the knots (soles fixed)
-    # Force contact of knot k: the contact state *inside* [t_k, t_k+1] (a_k acts there), so the
-    # knot before a lift-off already balances on the support foot alone, and the landing knot
-    # (start of double support) may load both feet. Last knot: its own contact.
-    mid_t = np.append(0.5 * (P.knots[:-1] + P.knots[1:]), P.knots[-1])
-    fcontact = np.array([[_inside_contact(P, tm, side) for side in FEET] for tm in mid_t])
+    # force contact of a knot: the feet in contact on both adjacent intervals, so the ZMP
+    # (continuous with a C2 interpolant) is in the support foot at a lift-off and at a landing
+    mid_t = 0.5 * (P.knots[:-1] + P.knots[1:])
+    inside = np.array([[_inside_contact(P, tm, side) for side in FEET] for tm in mid_t])
+    fcontact = np.vstack([inside[:1], inside]) & np.vstack([inside, inside[-1:]])
+    land_mask = np.zeros((K, 2))
+    for k, st in P.landing_knots.items():
+        land_mask[k, FEET.index(st.foot)] = 1.0
 
     # ---------------- parameters (numeric, per knot)
     wk = np.zeros(K)  # trapezoid time weights [s]
     wk[:-1] += h / 2
     wk[1:] += h / 2
     PAR = np.zeros((npar, K))
-    PAR[0:nq] = q_nom
-    PAR[nq:nq + 3] = refs.sole_pos[0].T
-    PAR[nq + 3:nq + 6] = refs.sole_pos[1].T
-    for i in range(2):
-        PAR[nq + 6 + 9 * i:nq + 15 + 9 * i] = np.array([R.reshape(-1, order="F") for R in refs.sole_rot[i]]).T
-    PAR[nq + 24] = refs.waist_z
-    PAR[nq + 25] = refs.waist_yaw
-    for i, name in enumerate(COST_TERMS):
-        PAR[nq + 26 + i] = getattr(W, name) * wk
-    PAR[-4] = ~contact[:, 0]
-    PAR[-3] = ~contact[:, 1]
-    PAR[-2] = fcontact[:, 0]
-    PAR[-1] = fcontact[:, 1]
+
+    def setp(name, val):
+        a_, b_ = o_par[name]
+        PAR[a_:b_] = val
+
+    setp("qn", q_nom)
+    setp("pref", np.vstack([refs.sole_pos[0].T, refs.sole_pos[1].T]))
+    setp("Rref", np.vstack([np.array([R.reshape(-1, order="F") for R in refs.sole_rot[i]]).T for i in range(2)]))
+    setp("wz", refs.waist_z)
+    setp("wyaw", refs.waist_yaw)
+    per_step = {"landing", "landing_yaw"}  # per STEP, not per second
+    setp("wterm", np.array([getattr(W, name) * (np.ones(K) if name in per_step else wk) for name in COST_TERMS]))
+    setp("masks", np.vstack([~contact[:, 0], ~contact[:, 1], fcontact[:, 0], fcontact[:, 1],
+                             land_mask[:, 0], land_mask[:, 1]]).astype(float))
+    setp("sref", refs.stance.reshape(K, 6).T)
+    setp("vd", refs.driven_v.T)
+    setp("ad", refs.driven_a.T)
     PAR_DM = ca.DM(PAR)
     QN0, QN1, HH = ca.DM(q_nom[:, :-1]), ca.DM(q_nom[:, 1:]), ca.DM(h.reshape(1, -1))
 
@@ -348,11 +355,11 @@ def transcribe(problem: DanceProblem) -> Nlp:
     gaps = F_int.map(K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH)
 
     # ---------------- constraints, built on placeholders of the residuals (affine in them)
-    Rs = ca.MX.sym("r", n_r, K)
+    Rs_ = ca.MX.sym("r", n_r, K)
     Gs = ca.MX.sym("gap", n_gap, K - 1)
 
     def out(name):
-        return Rs[row0[name]:row0[name] + knot_out[name].numel(), :]
+        return Rs_[row0[name]:row0[name] + knot_sizes[name], :]
 
     g_list, lbg, ubg, g_groups = [], [], [], {}
     n_g = 0
@@ -371,41 +378,83 @@ def transcribe(problem: DanceProblem) -> Nlp:
     def cols(expr, idx):
         return ca.horzcat(*[expr[:, int(i)] for i in idx]) if len(idx) else ca.MX(0, 1)
 
-    add("integration", Gs, 0.0, 0.0)
+    add("integration", Gs[0:n_int, :], 0.0, 0.0)
+    # stance hold: every interval and foot, except into the first knot strictly inside a swing
+    hold_rows = []
+    for k in range(K - 1):
+        for i, side in enumerate(FEET):
+            if contact[k, i] and not contact[k + 1, i]:
+                continue  # lift-off: s jumps to the landing pose
+            hold_rows.append(Gs[n_int + 3 * i:n_int + 3 * i + 3, k])
+    if hold_rows:
+        add("stance_hold", ca.vertcat(*hold_rows), 0.0, 0.0)
     add("centroidal_dynamics", out("dyn"), 0.0, 0.0)
-    sup_l = [k for k in range(K) if contact[k, 0] and k not in landing_side(P, k, "left")]
-    sup_r = [k for k in range(K) if contact[k, 1] and k not in landing_side(P, k, "right")]
-    add("support_pose", ca.vertcat(ca.vec(cols(out("sole_err_l"), sup_l)), ca.vec(cols(out("sole_err_r"), sup_r))),
-        0.0, 0.0)
+    # contact: pose and velocity at the first knot of each contact run (at a landing knot the
+    # groups landing_*), the stabilised sole acceleration at every contact knot; nothing that
+    # the first knot's bounds already fix (a fixed initial state, a rest start)
+    first_pose, first_vel, acc_k = ([], []), ([], []), ([], [])
+    for i, side in enumerate(FEET):
+        for k in range(K):
+            if not contact[k, i]:
+                continue
+            if P.initial is None or k > 0:
+                acc_k[i].append(k)
+            if k > 0 and contact[k - 1, i]:
+                continue
+            if k in landing_side(P, k, side):
+                continue  # landing_pose / landing_velocity below
+            if P.initial is None:
+                first_pose[i].append(k)
+                if not (k == 0 and P.rest_start):
+                    first_vel[i].append(k)
+    add("support_pose", ca.vertcat(ca.vec(cols(out("sole_err_l"), first_pose[0])),
+                                   ca.vec(cols(out("sole_err_r"), first_pose[1]))), 0.0, 0.0)
+    add("support_velocity", ca.vertcat(ca.vec(cols(out("sole_vel_l"), first_vel[0])),
+                                       ca.vec(cols(out("sole_vel_r"), first_vel[1]))), 0.0, 0.0)
+    add("support_acceleration", ca.vertcat(ca.vec(cols(out("sole_acc_l"), acc_k[0])),
+                                           ca.vec(cols(out("sole_acc_r"), acc_k[1]))), 0.0, 0.0)
     land_exprs, landv_exprs = [], []
     for k, st in sorted(P.landing_knots.items()):
+        if k == 0 and P.initial is not None:
+            continue  # fixed by the initial state
         tag = "l" if st.foot == "left" else "r"
         land_exprs.append(out(f"sole_err_{tag}")[:, k])
         landv_exprs.append(out(f"sole_vel_{tag}")[:, k])
     if land_exprs:
         add("landing_pose", ca.vertcat(*land_exprs), 0.0, 0.0)
         add("landing_velocity", ca.vertcat(*landv_exprs), 0.0, 0.0)
-    add("friction_cone", ca.vertcat(*[ca.vec(cols(out(f"fric_{tag}"), [k for k in range(K) if fcontact[k, i]]))
-                                      for i, tag in enumerate("lr")]), 0.0, np.inf)
     add("yaw_friction", ca.vertcat(*[ca.vec(cols(out(f"yaw_{tag}"), [k for k in range(K) if fcontact[k, i]]))
                                      for i, tag in enumerate("lr")]), 0.0, np.inf)
     add("swing_above_floor", ca.vertcat(*[ca.vec(cols(out(f"corner_z_{tag}"), [k for k in range(K) if not contact[k, i]]))
                                           for i, tag in enumerate("lr")]), 0.0, np.inf)
-    cl = []
-    for k in P.mid_knots:
-        for i, tag in enumerate("lr"):
-            if not contact[k, i]:
-                cl.append(out(f"sole_err_{tag}")[2, k] + refs.sole_pos[i, k, 2])
+    cl = [out("sole_z")[i, k] for k in P.mid_knots for i in range(2) if not contact[k, i]]
     if cl:
         add("swing_clearance", ca.vertcat(*cl), M.mid_clearance, np.inf)
+    kc = sorted({k for k, _ in coll_pairs})
+    Kc = len(kc)
+    Cs = ca.MX.sym("coll", n_c, max(Kc, 1))
+    if coll_pairs:
+        col_of = {k: c for c, k in enumerate(kc)}
+        add("self_collision", ca.vertcat(*[Cs[p_, col_of[k]] for k, p_ in coll_pairs]), M.collision, np.inf)
     g_ph = ca.vertcat(*g_list)
-    vr, vg = ca.vec(Rs), ca.vec(Gs)
+    vr, vg, vc = ca.vec(Rs_), ca.vec(Gs), ca.vec(Cs)
     S_R = ca.sparsify(ca.evalf(ca.jacobian(g_ph, vr)))
     S_G = ca.sparsify(ca.evalf(ca.jacobian(g_ph, vg)))
-    g_const = np.asarray(ca.evalf(ca.substitute(g_ph, ca.vertcat(vr, vg), ca.DM.zeros(vr.numel() + vg.numel()))))
+    S_C = ca.sparsify(ca.evalf(ca.jacobian(g_ph, vc)))
+    allv = ca.vertcat(vr, vg, vc)
+    g_const = np.asarray(ca.evalf(ca.substitute(g_ph, allv, ca.DM.zeros(allv.numel()))))
     g_const = ca.DM(g_const.reshape(-1))
     R_all = ca.vertcat(*[R[n] for n in _CON_OUTPUTS])
     g = ca.mtimes(S_R, ca.vec(R_all)) + ca.mtimes(S_G, ca.vec(gaps)) + g_const
+    PAR_C = ca.DM(PAR[:, kc]) if Kc else None
+    ZC = ca.horzcat(*[Z[:, k] for k in kc]) if Kc else None
+    E = None  # knot-block selection (nz Kc, n_x) of the collision knots
+    if Kc:
+        rr = np.arange(nz * Kc)
+        cc = np.concatenate([np.arange(k * nz, (k + 1) * nz) for k in kc])
+        E = ca.DM(ca.Sparsity.triplet(nz * Kc, n_x, rr.tolist(), cc.tolist()), 1.0)
+    if Kc:
+        g = g + ca.mtimes(S_C, ca.vec(fns["C_coll"].map(Kc)(ZC, PAR_C)))
 
     # ---------------- exact derivatives assembled from the per-knot / per-interval SX ones
     p_empty = ca.MX.sym("p", 0)
@@ -413,8 +462,13 @@ def transcribe(problem: DanceProblem) -> Nlp:
     lam_g = ca.MX.sym("lam_g", n_g)
     MU = ca.reshape(ca.mtimes(S_R.T, lam_g), n_r, K)
     NU = ca.reshape(ca.mtimes(S_G.T, lam_g), n_gap, K - 1)
-    Hk = ca.horzsplit(H_knot.map(K)(Z, PAR_DM, lam_f, MU), nz)
-    Hi = ca.horzsplit(H_int.map(K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH, NU), 2 * nz)
+    Hk = ca.horzsplit(fns["H_knot"].map(K)(Z, PAR_DM, lam_f, MU), nz)
+    if Kc:
+        MUC = ca.reshape(ca.mtimes(S_C.T, lam_g), n_c, Kc)
+        Hc = ca.horzsplit(fns["H_coll"].map(Kc)(ZC, PAR_C, MUC), nz)
+        for c, k in enumerate(kc):
+            Hk[k] = Hk[k] + Hc[c]
+    Hi = ca.horzsplit(fns["H_int"].map(K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH, NU), 2 * nz)
     O = ca.MX(nz, nz)
     H = ca.diagcat(*Hk)
     H += ca.diagcat(*[b[:nz, :nz] for b in Hi], O) + ca.diagcat(O, *[b[nz:, nz:] for b in Hi])
@@ -423,12 +477,15 @@ def transcribe(problem: DanceProblem) -> Nlp:
     H += ca.vertcat(ca.horzcat(ca.MX(n_up, nz), upper), ca.MX(nz, n_x))
     hess_lag = ca.Function("nlp_hess_l", [x, p_empty, lam_f, lam_g], [ca.triu(H)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    Jk = ca.horzsplit(J_knot.map(K)(Z, PAR_DM), nz)
-    Ji = ca.horzsplit(J_int.map(K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH), 2 * nz)
+    Jk = ca.horzsplit(fns["J_knot"].map(K)(Z, PAR_DM), nz)
+    Ji = ca.horzsplit(fns["J_int"].map(K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH), 2 * nz)
     n_gr = n_gap * (K - 1)
     J_gap = (ca.horzcat(ca.diagcat(*[b[:, :nz] for b in Ji]), ca.MX(n_gr, nz)) +
              ca.horzcat(ca.MX(n_gr, nz), ca.diagcat(*[b[:, nz:] for b in Ji])))
     Jg = ca.mtimes(S_R, ca.diagcat(*Jk)) + ca.mtimes(S_G, J_gap)
+    if Kc:
+        Jc = ca.horzsplit(fns["J_coll"].map(Kc)(ZC, PAR_C), nz)
+        Jg = Jg + ca.mtimes(S_C, ca.mtimes(ca.diagcat(*Jc), E))
     jac_g = ca.Function("nlp_jac_g", [x, p_empty], [g, Jg], ["x", "p"], ["g", "jac_g_x"])
 
     # ---------------- bounds (named groups)
@@ -448,34 +505,57 @@ def transcribe(problem: DanceProblem) -> Nlp:
         np.minimum.at(ubx, idx, ub)
 
     allk = range(K)
-    jq = q_idx[7:] - 7  # indices into robot.q_lower (over q[7:])
-    jv = v_idx[6:] - 6
-    # joint positions: q_joint = q_nom + dq  ->  dq in [lower - q_nom, upper - q_nom]
+    fq = q_idx[tq_free[7:]] - 7  # indices into robot.q_lower (over q[7:]) of the free joints
+    fv = v_idx[tv_free[6:]] - 6
+    qn_free = q_nom[tq_free[7:]]  # (nj, K)
     bound("joint_position_limits", xi("dq", range(6, nv), allk),
-          np.concatenate([robot.q_lower[jq] - q_nom[7:, k] for k in allk]),
-          np.concatenate([robot.q_upper[jq] - q_nom[7:, k] for k in allk]))
-    knees = [list(q_idx).index(kq) for kq in robot.knee_q]
+          np.concatenate([robot.q_lower[fq] + M.joint - qn_free[:, k] for k in allk]),
+          np.concatenate([robot.q_upper[fq] - M.joint - qn_free[:, k] for k in allk]))
+    free_q_full = list(q_idx[tq_free])
     for_k, lo_k, hi_k = [], [], []
     for k in allk:
-        for side, qi_ in enumerate(knees):
-            for_k.append(k * nz + qi_ - 1)  # q row -> dq row for joints (the quaternion has 4 q, 3 v)
+        for side, kq in enumerate(robot.knee_q):
+            r_ = free_q_full.index(kq) - 1  # q row -> dq row (the quaternion has 4 q, 3 v)
+            for_k.append(k * nz + r_)
+            qnk = q_nom[tq_free[r_ + 1], k]
             if robot.knee_bend > 0:
-                lo_k.append(robot.knee_straight[side] + robot.execution.theta_s - q_nom[qi_, k])
+                lo_k.append(robot.knee_straight[side] + robot.execution.theta_s - qnk)
                 hi_k.append(np.inf)
             else:
                 lo_k.append(-np.inf)
-                hi_k.append(robot.knee_straight[side] - robot.execution.theta_s - q_nom[qi_, k])
+                hi_k.append(robot.knee_straight[side] - robot.execution.theta_s - qnk)
     bound("knee_margin", np.array(for_k, int), np.array(lo_k), np.array(hi_k))
-    vm = np.tile(robot.v_max[jv], K)
+    vm = np.tile(robot.v_max[fv], K)
     bound("joint_velocity_limits", xi("v", range(6, nv), allk), -vm, vm)
     f0 = x_blocks["f"][0].start
-    fz = [k * nz + f0 + 12 * i + 3 * j + 2 for k in allk for i in range(2) if fcontact[k, i] for j in range(4)]
-    bound("normal_force", np.array(fz, int), 0.0, np.inf)
-    nf = [k * nz + f0 + 12 * i + r for k in allk for i in range(2) if not fcontact[k, i] for r in range(12)]
+    fz = [k * nz + f0 + 16 * i + r for k in allk for i in range(2) if fcontact[k, i] for r in range(16)]
+    bound("friction_cone", np.array(fz, int), 0.0, np.inf)
+    nf = [k * nz + f0 + 16 * i + r for k in allk for i in range(2) if not fcontact[k, i] for r in range(16)]
     if nf:
         bound("no_contact_force", np.array(nf, int), 0.0, 0.0)
-    if P.rest_start:
-        bound("rest_start", xi("v", range(nv), [0]), 0.0, 0.0)
+    s0 = x_blocks["s"][0].start
+    if P.initial is not None:
+        import pinocchio as pin
+
+        qi = P.initial.q[q_idx]
+        dq0 = pin.difference(twin.model, q_nom[:, 0], qi)[tv_free]
+        vi = P.initial.v[v_idx][tv_free]
+        ai = P.initial.a[v_idx][tv_free]
+        bound("initial_state", np.concatenate([xi("dq", range(nv), [0]), xi("v", range(nv), [0]), xi("a", range(nv), [0]),
+                                               xi("s", range(6), [0])]),
+              np.concatenate([dq0, vi, ai, np.asarray(P.initial.stance, float).reshape(-1)]),
+              np.concatenate([dq0, vi, ai, np.asarray(P.initial.stance, float).reshape(-1)]))
+    else:
+        bound("initial_stance", xi("s", range(6), [0]), refs.stance[0].reshape(-1), refs.stance[0].reshape(-1))
+        if P.rest_start:
+            bound("rest_start", xi("v", range(nv), [0]), 0.0, 0.0)
+    if P.landing == "fixed" and P.landing_knots:
+        idx, val = [], []
+        for k, st in P.landing_knots.items():
+            i = FEET.index(st.foot)
+            idx += [k * nz + s0 + 3 * i + r for r in range(3)]
+            val += list(refs.stance[k, i])
+        bound("landing_fixed", np.array(idx, int), np.array(val), np.array(val))
     if P.rest_end:
         bound("rest_end", xi("v", range(nv), [K - 1]), 0.0, 0.0)
 
@@ -483,19 +563,30 @@ def transcribe(problem: DanceProblem) -> Nlp:
     CT = R["cost_terms"]  # (nterm, K)
     cost_terms = {name: ca.sum2(CT[i, :]) for i, name in enumerate(COST_TERMS)}
     fcost = ca.sum1(ca.sum2(CT))
+    grad_f = ca.Function("nlp_grad_f", [x, p_empty], [fcost, ca.vec(fns["G_knot"].map(K)(Z, PAR_DM))],
+                         ["x", "p"], ["f", "grad_f_x"])
 
-    # ---------------- warm start: nominal (dq = 0), zero v, a; weight shared by the feet
+    # ---------------- warm start: nominal (dq = 0), zero v and a (finite differences of the
+    # nominal were tried: a worse start, its accelerations are not balanced), the weight
+    # shared by the loaded feet, the plan's stances
     x0 = np.zeros((nz, K))
     for k in allk:
         nc = int(fcontact[k].sum())
         for i in range(2):
             if fcontact[k, i]:
-                x0[f0 + 12 * i + 2: f0 + 12 * i + 12: 3, k] = 1.0 / (4 * nc)
+                x0[f0 + 16 * i: f0 + 16 * i + 16, k] = 1.0 / (16 * nc)
+    x0[s0:s0 + 6] = refs.stance.reshape(K, 6).T
     x0 = np.clip(x0.reshape(-1, order="F"), lbx, ubx)
 
-    nlp = Nlp(P, twin, q_idx, v_idx, x, lbx, ubx, x0, fcost, cost_terms, g,
-              np.concatenate(lbg), np.concatenate(ubg), x_blocks, g_groups, bound_groups, q_nom, h,
-              corners_local, 0.0, {"knot": F_knot, "interval": F_int, "hess_lag": hess_lag, "jac_g": jac_g})
+    vd = np.zeros((nv_t, K))
+    ad = np.zeros((nv_t, K))
+    vd[tv_drv] = refs.driven_v.T
+    ad[tv_drv] = refs.driven_a.T
+    nlp = Nlp(P, twin, q_idx, v_idx, tq_free, tv_free, tq_drv, tv_drv, x, lbx, ubx, x0, fcost, cost_terms, g,
+              np.concatenate(lbg), np.concatenate(ubg), x_blocks, g_groups, bound_groups, q_nom, vd, ad, h,
+              corners_local, proxies, tuple(coll_pairs), 0.0, bool(codegen),
+              {"knot": F_knot, "interval": F_int, "hess_lag": hess_lag, "jac_g": jac_g, "grad_f": grad_f,
+               "collision": kit["C_fun"]})
     nlp.build_time = time.perf_counter() - t_build
     return nlp
 
@@ -510,3 +601,222 @@ def landing_side(problem: DanceProblem, k: int, side: str) -> set:
 def _inside_contact(problem: DanceProblem, t: float, side: str) -> bool:
     """Whether ``side`` is in contact at time t [s]: False strictly inside one of its STEPs."""
     return not any(st.foot == side and st.t0 < t < st.tf for st in problem.tasks.steps)
+
+
+#: Per-knot functions of a (robot, joint sets, frozen joints, margins, proxies, codegen):
+#: built (and compiled) once, shared by the windows of a dance and the collision rounds.
+_KITS: dict = {}
+
+
+def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
+    """The per-knot and per-interval SX functions and their layout (cached, see _KITS)."""
+    robot = P.robot
+    key = (robot.name, str(robot.urdf), tuple(P.free_joints), tuple(P.driven_joints), P.q_upper_ref.tobytes(),
+           P.margins, tuple(map(float, robot.sole_size)), id(proxies), bool(codegen))
+    if key in _KITS:
+        return _KITS[key]
+    M = P.margins
+    twin, q_idx, v_idx, tq_free, tv_free, tq_drv, tv_drv = _twin_split(P)
+    nq_t, nv_t = twin.nq, twin.nv
+    nv = len(tv_free)
+    nd = len(tv_drv)
+    nz = 3 * nv + 38
+    mass = twin.mass
+    mg = mass * GRAVITY
+    nterm = len(COST_TERMS)
+    Pv = np.zeros((nv_t, nv))
+    Pv[tv_free, np.arange(nv)] = 1.0
+    Pd = np.zeros((nv_t, nd))
+    Pd[tv_drv, np.arange(nd)] = 1.0
+    Pv, Pd = ca.DM(Pv), ca.DM(Pd)
+    # corners of the shrunk sole in the sole-centre frame (4, 3)
+    L, Wd = robot.sole_size
+    cx, cy = L / 2 - M.cop, Wd / 2 - M.cop
+    corners_local = np.array([[cx, cy, 0], [cx, -cy, 0], [-cx, -cy, 0], [-cx, cy, 0]])
+    full_x, full_y = L / 2, Wd / 2
+    floor_corners = np.array([[full_x, full_y, 0], [full_x, -full_y, 0], [-full_x, -full_y, 0], [-full_x, full_y, 0]])
+
+    # ---------------- per-knot SX function  F_knot(z (nz,), par (npar,))
+    z = ca.SX.sym("z", nz)
+    dq, v, a, fs, sp = z[0:nv], z[nv:2 * nv], z[2 * nv:3 * nv], z[3 * nv:3 * nv + 32], z[3 * nv + 32:]
+    o_par = {}
+    sizes = (("qn", nq_t), ("pref", 6), ("Rref", 18), ("wz", 1), ("wyaw", 1), ("wterm", nterm), ("masks", 6),
+             ("sref", 6), ("vd", nd), ("ad", nd))
+    o = 0
+    for name, n in sizes:
+        o_par[name] = (o, o + n)
+        o += n
+    npar = o
+    par = ca.SX.sym("par", npar)
+
+    def pp(name):
+        a_, b_ = o_par[name]
+        return par[a_:b_]
+
+    qn = pp("qn")
+    pref = ca.reshape(pp("pref"), 3, 2)        # swing sole-centre reference positions [left, right]
+    Rref = ca.reshape(pp("Rref"), 9, 2)        # swing sole reference rotations (column-major 3x3)
+    wz, wyaw = pp("wz")[0], pp("wyaw")[0]
+    wterm = pp("wterm")                        # per-term weight x time weight [see Weights]
+    masks = pp("masks")                        # swing l/r, force-contact l/r, landing l/r (0/1)
+    sref = pp("sref")
+    v_t = ca.mtimes(Pv, v) + ca.mtimes(Pd, pp("vd"))
+    a_t = ca.mtimes(Pv, a) + ca.mtimes(Pd, pp("ad"))
+    q = twin.integrate_fn(qn, ca.mtimes(Pv, dq))
+    com, _hm, hdot = twin.com_h_hdot_fn(q, v_t, a_t)
+    eps = ca.SX.sym("eps")
+    q_eps = twin.integrate_fn(q, eps * v_t + eps ** 2 / 2 * a_t)  # the motion through q_k
+
+    sole_sup, sole_swing, sole_vel, sole_acc, corner_z, sole_z, cop_mom, yawf = [], [], [], [], [], [], [], []
+    rays = ca.DM(pyramid_rays(M.mu))
+    # largest torsional friction moment of the sole under uniform pressure: mu f_z r_eq
+    r_eq = equivalent_friction_radius(float(robot.sole_size[0]), float(robot.sole_size[1]))
+    F_tot = ca.SX.zeros(3)
+    Mom = ca.SX.zeros(3)
+    for i, side in enumerate(FEET):
+        place = twin.frame_placement(robot.sole_frames[i])
+        off = ca.DM(robot.sole_offsets[i])
+        pf, Rf = place(q)
+        pc = pf + ca.mtimes(Rf, off)
+        s_xy, s_yaw = sp[3 * i:3 * i + 2], sp[3 * i + 2]
+        Rs = _rz(s_yaw)
+        ps = ca.vertcat(s_xy, 0)
+        sole_sup.append(ca.vertcat(pc - ps, _rot_err(Rs, Rf)))
+        Rr = ca.reshape(Rref[:, i], 3, 3)
+        sole_swing.append(ca.vertcat(pc - pref[:, i], _rot_err(Rr, Rf)))
+        sole_z.append(pc[2])
+        pe, Re = place(q_eps)
+        pce = pe + ca.mtimes(Re, off)
+        lin = ca.jacobian(pce, eps)
+        dR = ca.reshape(ca.jacobian(ca.reshape(Re, 9, 1), eps), 3, 3)
+        om = _vee(ca.mtimes(dR, Re.T))
+        acc = ca.vertcat(ca.jacobian(lin, eps), ca.jacobian(om, eps))
+        vel_i = ca.substitute(ca.vertcat(lin, om), eps, 0)
+        sole_vel.append(vel_i)
+        wb = BAUMGARTE_W
+        sole_acc.append(ca.substitute(acc, eps, 0) + 2 * wb * vel_i + wb ** 2 * sole_sup[-1])
+        corner_z.append(ca.vertcat(*[(pc + ca.mtimes(Rf, ca.DM(c)))[2] for c in floor_corners]))
+        mom_c = ca.SX.zeros(3)
+        fz_foot = 0
+        for j in range(4):
+            fc = ca.mtimes(rays, fs[16 * i + 4 * j: 16 * i + 4 * j + 4])
+            rc = ca.mtimes(Rs, ca.DM(corners_local[j]))  # corner about the stance sole centre
+            F_tot += fc
+            Mom += ca.cross(ps + rc - com, fc)
+            mom_c += ca.cross(rc, fc)
+            fz_foot += fc[2]
+        cop_mom.append(mom_c[0:2])
+        # yaw moment about the vertical through the sole centre (world z; soles flat in contact)
+        lim = M.yaw_friction * M.mu * r_eq * fz_foot
+        yawf.append(ca.vertcat(lim - mom_c[2], lim + mom_c[2]))
+    # dynamics [in m g]: hdot_lin = m g F + m g_vec ; hdot_ang = m g * sum (p - c) x F
+    dyn = ca.vertcat(hdot[0:3] / mg - F_tot - ca.DM([0, 0, -1.0]), hdot[3:6] / mg - Mom)
+    # self-collision between the legs' proxy spheres: a function of its own over every pair
+    # (independent of the screening, so compiled once per robot), applied only at the knots
+    # that have screened pairs
+    all_pairs = np.asarray(proxies.pairs, dtype=int).reshape(-1, 2)
+    centers = {}
+    coll = []
+    for p_i, p_j in all_pairs:
+        for idx in (p_i, p_j):
+            if idx not in centers:
+                sph = proxies.spheres[idx]
+                Rj, pj = twin.joint_placement_expr(twin.model.getJointId(sph.joint), q)
+                centers[idx] = pj + ca.mtimes(Rj, ca.DM(np.asarray(sph.center, float)))
+        dvec = centers[p_i] - centers[p_j]
+        coll.append(ca.sqrt(ca.sumsqr(dvec) + 1e-12) - proxies.spheres[p_i].radius - proxies.spheres[p_j].radius)
+    coll = ca.vertcat(*coll) if coll else ca.SX(0, 1)
+    Rb = quat_to_rot(q[3:7])
+    Rw = _rz(wyaw)
+    torso_i = 7 + [twin.model.names[j] for j in range(2, twin.model.njoints)].index(robot.torso_yaw_joint)
+    term_res = {
+        "waist_height": q[2] - wz,
+        "waist_orientation": _rot_err(Rw, Rb),
+        "swing_position": ca.vertcat(sole_swing[0][0:3], sole_swing[1][0:3]),
+        "swing_orientation": ca.vertcat(sole_swing[0][3:6], sole_swing[1][3:6]),
+        "upper_body": q[torso_i] - qn[torso_i],
+        "acceleration": a, "velocity": v, "force": fs,
+        "cop": ca.vertcat(cop_mom[0], cop_mom[1]),
+        "posture": dq,
+        "landing": ca.vertcat(sp[0:2] - sref[0:2], sp[3:5] - sref[3:5]),
+        "landing_yaw": ca.vertcat(sp[2] - sref[2], sp[5] - sref[5]),
+    }
+    # swing terms only on a swinging side, cop terms only on a loaded side, landing terms
+    # only at a landing knot of that side
+    mask_of = {"swing_position": 0, "swing_orientation": 0, "cop": 2, "landing": 4, "landing_yaw": 4}
+    ct = []
+    for i, name in enumerate(COST_TERMS):
+        r_ = term_res[name]
+        if name in mask_of:
+            n2 = r_.numel() // 2
+            m0 = mask_of[name]
+            ct.append(wterm[i] * (ca.sumsqr(r_[:n2]) * masks[m0] + ca.sumsqr(r_[n2:]) * masks[m0 + 1]))
+        else:
+            ct.append(wterm[i] * ca.sumsqr(r_))
+    ct = ca.vertcat(*ct)
+    knot_out = {
+        "q": q, "dyn": dyn,
+        "sole_err_l": sole_sup[0], "sole_err_r": sole_sup[1],
+        "sole_vel_l": sole_vel[0], "sole_vel_r": sole_vel[1],
+        "sole_acc_l": sole_acc[0], "sole_acc_r": sole_acc[1],
+        "corner_z_l": corner_z[0], "corner_z_r": corner_z[1],
+        "sole_z": ca.vertcat(*sole_z),
+        "yaw_l": yawf[0], "yaw_r": yawf[1],
+        "cost_terms": ct,
+    }
+    names = list(knot_out)
+    F_knot = ca.Function("knot", [z, par], [knot_out[n] for n in names], ["z", "par"], names)
+    r_stack = ca.vertcat(*[knot_out[n] for n in _CON_OUTPUTS])
+    n_r = r_stack.numel()
+    row0 = {}
+    o = 0
+    for n in _CON_OUTPUTS:
+        row0[n] = o
+        o += knot_out[n].numel()
+    sigma = ca.SX.sym("sigma")
+    mu = ca.SX.sym("mu", n_r)
+    lag_k = sigma * ca.sum1(ct) + ca.dot(mu, r_stack)
+    H_knot = ca.Function("H_knot", [z, par, sigma, mu], [ca.hessian(lag_k, z)[0]])
+    J_knot = ca.Function("J_knot", [z, par], [ca.jacobian(r_stack, z)])
+    G_knot = ca.Function("G_knot", [z, par], [ca.gradient(ca.sum1(ct), z)])
+    n_c = coll.numel()
+    C_fun = ca.Function("C_coll", [z, par], [coll])
+    muc = ca.SX.sym("muc", n_c)
+    H_coll = ca.Function("H_coll", [z, par, muc], [ca.hessian(ca.dot(muc, coll), z)[0]])
+    J_coll = ca.Function("J_coll", [z, par], [ca.jacobian(coll, z)])
+
+    # ---------------- interval function  F_int(z_k, z_k+1, q_nom_k, q_nom_k+1, h)
+    z1 = ca.SX.sym("z1", nz)
+    qn0 = ca.SX.sym("q_nom0", nq_t)
+    qn1 = ca.SX.sym("q_nom1", nq_t)
+    hs = ca.SX.sym("h")
+    qa = twin.integrate_fn(qn0, ca.mtimes(Pv, z[0:nv]))
+    qb = twin.integrate_fn(qn1, ca.mtimes(Pv, z1[0:nv]))
+    v0, a0, v1, a1 = z[nv:2 * nv], z[2 * nv:3 * nv], z1[nv:2 * nv], z1[2 * nv:3 * nv]
+    q_pred = twin.integrate_fn(qa, ca.mtimes(Pv, c2_displacement(v0, a0, a1, hs, hs)))
+    ce = _config_error(q_pred, qb)
+    err = ca.vertcat(*[ce[int(r)] for r in tv_free])
+    hold = z1[3 * nv + 32:] - z[3 * nv + 32:]
+    gap = ca.vertcat(err, v1 - (v0 + hs * (a0 + a1) / 2), hold)
+    n_gap = gap.numel()
+    n_int = 2 * nv
+    F_int = ca.Function("interval", [z, z1, qn0, qn1, hs], [gap])
+    zz = ca.vertcat(z, z1)
+    nu = ca.SX.sym("nu", n_gap)
+    H_int = ca.Function("H_int", [z, z1, qn0, qn1, hs, nu], [ca.hessian(ca.dot(nu, gap), zz)[0]])
+    J_int = ca.Function("J_int", [z, z1, qn0, qn1, hs], [ca.jacobian(gap, zz)])
+
+    # the derivative functions, compiled to C when asked (cached on disk; values identical)
+    fns = {"H_knot": H_knot, "J_knot": J_knot, "G_knot": G_knot, "H_int": H_int, "J_int": J_int,
+           "C_coll": C_fun, "H_coll": H_coll, "J_coll": J_coll}
+    if codegen:
+        from .codegen import compiled
+
+        fns = {n: compiled(f) for n, f in fns.items()}
+    knot_sizes = {n: knot_out[n].numel() for n in names}
+    kit = dict(locals())
+    kit["proxies_ref"] = proxies  # keeps id(proxies) alive while cached
+    if len(_KITS) > 8:
+        _KITS.clear()
+    _KITS[key] = kit
+    return kit

@@ -1,0 +1,138 @@
+"""``ocp-dance bench``: speed of the OCP against the baseline, measured in one run.
+
+For one problem file (default: the embedded synthetic dance on Talos) it times, in the same
+process and one after the other (so the machine's load is shared alike):
+
+1. preparation (capture, recognition, retargeting), once;
+2. the baseline (paper §5) over the whole dance;
+3. the OCP on an excerpt (the first ``excerpt_s`` seconds of the motion, one window);
+4. the OCP over the whole dance (windows as in the problem's ``[ocp]`` table);
+
+and reports, for each OCP run: knots, windows, build time (transcription + solver set-up,
+including any C compilation; ``compile_cache_hit`` tells), solve time, iterations, time per
+iteration, per-knot time per iteration, and the ratios full / excerpt and OCP / baseline.
+The compiled derivative functions are warmed up first (one throw-away 1-s transcription), so
+the timed builds measure the transcription, not the one-off C compilation, which is reported
+on its own.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+__all__ = ["run_bench"]
+
+
+def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: bool = False, progress=None) -> dict:
+    """Run the benchmark; returns the report dict (see the module docstring)."""
+    from .baseline.generate import generate, options_from_table
+    from .ocp.options import ocp_options
+    from .ocp.problem import make_problem
+    from .ocp.solve import solve
+    from .ocp.transcription import transcribe
+    from .ocp.windows import plan_windows, solve_dance
+    from .pipeline import prepare
+    from .problem import load_problem
+
+    say = progress or (lambda s: None)
+    prob = load_problem(problem_path)
+    opts = ocp_options(prob.tables.get("ocp"), prob.path)
+    rep: dict = {"problem": str(prob.path), "excerpt_s": excerpt_s}
+    t0 = time.perf_counter()
+    prep = prepare(prob, progress=say)
+    rep["prepare_s"] = time.perf_counter() - t0
+    seq = prep.tasks.sequence
+    t_a, t_b = seq[0].t0, seq[-1].tf
+    rep["robot"] = prep.robot.name
+    rep["dance_s"] = t_b - t_a
+    upper = (prep.upper_t, prep.upper_q)
+    kw = dict(weights=opts.weights, margins=opts.margins, landing=opts.landing,
+              solver_options={"ipopt": {"max_iter": opts.max_iter}})
+
+    if opts.codegen:
+        say("bench: compiling (or loading) the derivative functions")
+        t0 = time.perf_counter()
+        full = make_problem(prep.robot, prep.tasks, window=(t_a, t_b), dt_ocp=opts.dt_ocp, upper=upper, **kw)
+        warm = make_problem(prep.robot, prep.tasks, window=(t_a, t_a + 1.0), dt_ocp=opts.dt_ocp, upper=upper,
+                            driven=full.driven_joints, **kw)
+        transcribe(warm, codegen=True)
+        from .ocp.codegen import compile_stats
+
+        cs = compile_stats()
+        rep["codegen_warmup_s"] = time.perf_counter() - t0
+        rep["compile_cache_hit"] = all(v.get("cache_hit", False) for v in cs.values())
+        rep["compile_s"] = sum(float(v.get("compile_s") or 0.0) for v in cs.values())
+
+    if not skip_baseline:
+        say("bench: baseline over the whole dance")
+        bopts = options_from_table(prob.tables.get("baseline", {}), prob.path)
+        t0 = time.perf_counter()
+        generate(prep.robot, prep.tasks, prep.upper_t, prep.upper_q, bopts)
+        rep["baseline_s"] = time.perf_counter() - t0
+
+    say(f"bench: OCP on the first {excerpt_s:g} s")
+    t0 = time.perf_counter()
+    p = make_problem(prep.robot, prep.tasks, window=(t_a, min(t_b, t_a + excerpt_s)), dt_ocp=opts.dt_ocp,
+                     upper=upper, rest_end=False, **kw)
+    r = solve(p, codegen=opts.codegen)
+    rep["excerpt"] = _ocp_figures(r, time.perf_counter() - t0, p.n_knots, 1)
+
+    say("bench: OCP over the whole dance")
+    t0 = time.perf_counter()
+    r = solve_dance(prep.robot, prep.tasks, upper=upper, dt_ocp=opts.dt_ocp, window_s=opts.window_s,
+                    overlap_s=opts.overlap_s, codegen=opts.codegen, progress=say, **kw)
+    n_win = len(plan_windows(prep.tasks, t_a, t_b, opts.window_s, opts.overlap_s))
+    rep["full"] = _ocp_figures(r, time.perf_counter() - t0, int(r.stats.get("n_knots", len(r.t))), n_win)
+    rep["full"]["windows"] = r.stats.get("windows", [])
+    e, f = rep["excerpt"], rep["full"]
+    rep["ratios"] = {
+        "full_over_excerpt_knots": f["n_knots"] / e["n_knots"],
+        "full_over_excerpt_build_solve": f["build_solve_s"] / e["build_solve_s"],
+        "full_over_excerpt_iterations": f["iterations"] / max(e["iterations"], 1),
+        "full_over_excerpt_per_iteration": f["per_iteration_s"] / e["per_iteration_s"],
+    }
+    if "baseline_s" in rep:
+        rep["ratios"]["full_ocp_over_baseline"] = f["build_solve_s"] / rep["baseline_s"]
+    rep["target_build_solve_s"] = 60.0
+    return rep
+
+
+def _ocp_figures(r, wall: float, n_knots: int, n_windows: int) -> dict:
+    return {"success": r.success, "status": r.status, "violated": r.violated, "n_knots": n_knots,
+            "n_windows": n_windows, "build_s": r.build_time, "solve_s": r.solve_time,
+            "build_solve_s": r.build_time + r.solve_time, "wall_s": wall, "iterations": r.iterations,
+            "per_iteration_s": r.solve_time / max(r.iterations, 1),
+            "per_iteration_per_knot_ms": 1e3 * r.solve_time / max(r.iterations, 1) / n_knots}
+
+
+def format_bench(rep: dict) -> list[str]:
+    """Human-readable lines of a bench report."""
+    out = [f"bench {rep['problem']} ({rep['robot']}, {rep['dance_s']:.1f} s dance); prepare {rep['prepare_s']:.1f} s"]
+    if "compile_s" in rep:
+        out.append(f"  compiled derivatives: {'cache hit' if rep['compile_cache_hit'] else 'compiled'} "
+                   f"({rep['compile_s']:.1f} s compiling, warm-up {rep['codegen_warmup_s']:.1f} s)")
+    if "baseline_s" in rep:
+        out.append(f"  baseline (whole dance): {rep['baseline_s']:.1f} s")
+    for key, label in (("excerpt", f"OCP first {rep['excerpt_s']:g} s"), ("full", "OCP whole dance")):
+        f = rep[key]
+        out.append(f"  {label}: {'ok' if f['success'] else 'FAILED ' + str(f['violated'])}, {f['n_knots']} knots in "
+                   f"{f['n_windows']} window(s), build {f['build_s']:.1f} s + solve {f['solve_s']:.1f} s = "
+                   f"{f['build_solve_s']:.1f} s, {f['iterations']} it, {f['per_iteration_s']:.3f} s/it "
+                   f"({f['per_iteration_per_knot_ms']:.2f} ms/it/knot)")
+    r = rep["ratios"]
+    out.append("  ratios: full/excerpt knots {:.2f}, build+solve {:.2f}, iterations {:.2f}, per iteration {:.2f}".format(
+        r["full_over_excerpt_knots"], r["full_over_excerpt_build_solve"], r["full_over_excerpt_iterations"],
+        r["full_over_excerpt_per_iteration"]))
+    if "full_ocp_over_baseline" in r:
+        out.append(f"  OCP (whole dance) / baseline: {r['full_ocp_over_baseline']:.2f}; "
+                   f"interim target {rep['target_build_solve_s']:.0f} s build+solve: "
+                   f"{'met' if rep['full']['build_solve_s'] <= rep['target_build_solve_s'] else 'NOT met'}")
+    return out
+
+
+def dumps(rep: dict) -> str:
+    from .motion import json_default
+
+    return json.dumps(rep, indent=1, default=json_default)

@@ -1,0 +1,95 @@
+"""The problem file's ``[ocp]`` table: parsing, validation, defaults (one line per error).
+
+::
+
+    [ocp]
+    dt_ocp = 0.04        # [s] knot spacing (each segment between task boundaries split evenly)
+    window_s = 10.0      # [s] window length; dances longer than window_s + overlap_s are cut
+    overlap_s = 2.0      # [s] overlap of consecutive windows
+    landing = "free"     # "free": landing poses optimised (cost to the dancer's); "fixed"
+    codegen = true       # compile the derivative functions to C (cached; ~5x faster)
+    max_iter = 300       # IPOPT iterations per window
+    [ocp.weights]        # any field of ocp_dance.ocp.problem.Weights (units there)
+    [ocp.margins]        # any field of ocp_dance.ocp.problem.Margins (units there)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from ..errors import ProblemDefinitionError
+from .problem import LANDING_MODES, Margins, Weights
+
+__all__ = ["OcpOptions", "ocp_options"]
+
+
+@dataclass(frozen=True)
+class OcpOptions:
+    """Validated ``[ocp]`` table (see the module docstring)."""
+
+    dt_ocp: float = 0.04
+    window_s: float = 10.0
+    overlap_s: float = 2.0
+    landing: str = "free"
+    codegen: bool = True
+    max_iter: int = 300
+    weights: Weights = field(default_factory=Weights)
+    margins: Margins = field(default_factory=Margins)
+
+
+_RANGES = {"dt_ocp": (0.005, 0.1), "window_s": (1.0, 1e4), "overlap_s": (0.0, 100.0)}
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def ocp_options(table: dict | None, source) -> OcpOptions:
+    """Parse the ``[ocp]`` table of problem file ``source``.
+
+    Raises:
+        ProblemDefinitionError: unknown key, wrong type or out of range (names the field).
+    """
+    t = dict(table or {})
+    known = {f.name for f in dataclasses.fields(OcpOptions)}
+    unknown = sorted(set(t) - known)
+    if unknown:
+        raise ProblemDefinitionError(source, f"ocp.{unknown[0]}", f"a known key ({', '.join(sorted(known))})")
+    kw = {}
+    for key, (lo, hi) in _RANGES.items():
+        if key in t:
+            v = t[key]
+            if not _number(v) or not lo <= v <= hi:
+                raise ProblemDefinitionError(source, f"ocp.{key}", f"a number in [{lo:g}, {hi:g}], got {v!r}")
+            kw[key] = float(v)
+    if "landing" in t:
+        if t["landing"] not in LANDING_MODES:
+            raise ProblemDefinitionError(source, "ocp.landing", f"one of {', '.join(LANDING_MODES)}, got {t['landing']!r}")
+        kw["landing"] = t["landing"]
+    if "codegen" in t:
+        if not isinstance(t["codegen"], bool):
+            raise ProblemDefinitionError(source, "ocp.codegen", f"true or false, got {t['codegen']!r}")
+        kw["codegen"] = t["codegen"]
+    if "max_iter" in t:
+        v = t["max_iter"]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ProblemDefinitionError(source, "ocp.max_iter", f"a positive integer, got {v!r}")
+        kw["max_iter"] = v
+    for key, cls in (("weights", Weights), ("margins", Margins)):
+        if key not in t:
+            continue
+        sub = t[key]
+        if not isinstance(sub, dict):
+            raise ProblemDefinitionError(source, f"ocp.{key}", "a table")
+        names = {f.name for f in dataclasses.fields(cls)}
+        for k, v in sub.items():
+            if k not in names:
+                raise ProblemDefinitionError(source, f"ocp.{key}.{k}", f"a known key ({', '.join(sorted(names))})")
+            if not _number(v) or v < 0:
+                raise ProblemDefinitionError(source, f"ocp.{key}.{k}", f"a non-negative number, got {v!r}")
+        kw[key] = cls(**{k: float(v) for k, v in sub.items()})
+    opts = OcpOptions(**kw)
+    if opts.overlap_s >= opts.window_s:
+        raise ProblemDefinitionError(source, "ocp.overlap_s", f"less than ocp.window_s ({opts.window_s:g}), got {opts.overlap_s:g}")
+    return opts
