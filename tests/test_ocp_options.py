@@ -1,0 +1,35 @@
+"""The problem file's [ocp] table: defaults, and one clear line per bad field."""
+
+from __future__ import annotations
+
+import pytest
+
+from ocp_dance.errors import ProblemDefinitionError
+from ocp_dance.ocp.options import ocp_options
+
+
+def test_defaults_and_overrides():
+    o = ocp_options(None, "p.toml")
+    assert o.dt_ocp == 0.04 and o.landing == "free" and o.codegen is True
+    o = ocp_options({"dt_ocp": 0.05, "landing": "fixed", "codegen": False, "weights": {"landing": 10.0},
+                     "margins": {"cop": 0.02}}, "p.toml")
+    assert o.dt_ocp == 0.05 and o.landing == "fixed" and not o.codegen
+    assert o.weights.landing == 10.0 and o.margins.cop == 0.02 and o.margins.mu == 0.5
+
+
+@pytest.mark.parametrize("table, field", [
+    ({"dt": 0.04}, "ocp.dt"),
+    ({"dt_ocp": 0.5}, "ocp.dt_ocp"),
+    ({"dt_ocp": True}, "ocp.dt_ocp"),
+    ({"landing": "loose"}, "ocp.landing"),
+    ({"codegen": "yes"}, "ocp.codegen"),
+    ({"max_iter": 0}, "ocp.max_iter"),
+    ({"weights": {"lnding": 1.0}}, "ocp.weights.lnding"),
+    ({"margins": {"cop": -0.01}}, "ocp.margins.cop"),
+    ({"window_s": 5.0, "overlap_s": 6.0}, "ocp.overlap_s"),
+])
+def test_bad_fields_name_the_field(table, field):
+    with pytest.raises(ProblemDefinitionError) as e:
+        ocp_options(table, "p.toml")
+    msg = str(e.value)
+    assert "p.toml" in msg and field in msg and "\n" not in msg
