@@ -130,6 +130,8 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     hi = robot.q_upper[np.asarray(robot.upper_body_q) - 7]
     for j in range(uq.shape[1]):
         uq[:, j] = limit_velocity(uq[:, j], robot.execution.dt, float(vmax[j]), float(lo[j]), float(hi[j]))
+    # the limiter clips velocities (acceleration kinks): smooth again, then clip into the range
+    uq = np.clip(lowpass_joint_angles(uq, 1.0 / robot.execution.dt, float(cutoff)), lo, hi)
     # arms kept clear of the body (the paper's upper-body adaptation has no collision step;
     # without it the baseline's leg rules cannot remove arm-body collisions)
     from .retarget.avoid import avoid_arm_collisions
