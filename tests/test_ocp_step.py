@@ -178,27 +178,29 @@ def test_colliding_landing_is_moved_and_meshes_stay_apart(talos):
 
 
 def test_plan_windows_cuts_at_double_support(talos):
-    seq = two_steps(talos)
-    plan = plan_windows(seq, 0.0, 3.2, window_s=2.2, overlap_s=1.0)
-    assert len(plan) >= 2 and plan[0][0] == 0.0 and plan[-1][2] == 3.2
+    seq = three_steps(talos)
+    plan = plan_windows(seq, 0.0, 4.0, window_s=2.5, overlap_s=1.2)
+    assert plan == [(0.0, 1.35, 2.35), (1.35, 4.0, 4.0)]  # STAND half times; 1 s of overlap
     for (a, j, b), nxt in zip(plan, plan[1:] + [None]):
         assert a < j <= b
-        assert not any(st.t0 <= j <= st.tf for st in seq.steps)
+        assert not any(st.t0 <= j <= st.tf for st in seq.steps) or j == 4.0
         if nxt is not None:
             assert nxt[0] == j
 
 
-def two_steps(robot) -> TaskSequence:
+def three_steps(robot) -> TaskSequence:
+    """Three 15 cm steps forward with half-second stands between them, 4 s in all."""
     fy = robot.foot_y
-    return TaskSequence("test", 200, [Stand(0.0, 0.6), Step("left", 0.6, 1.1, [0.15, fy], 0.0, 0.0),
-                                      Stand(1.1, 1.6), Step("right", 1.6, 2.1, [0.30, -fy], 0.0, 0.0),
-                                      Stand(2.1, 3.2)],
+    return TaskSequence("test", 200, [Stand(0.0, 0.6), Step("left", 0.6, 1.1, [0.15, 2 * fy], 0.0, 0.0),
+                                      Stand(1.1, 1.6), Step("right", 1.6, 2.1, [0.15, -2 * fy], 0.0, 0.0),
+                                      Stand(2.1, 2.6), Step("left", 2.6, 3.1, [0.15, 2 * fy], 0.0, 0.0),
+                                      Stand(3.1, 4.0)],
                         {"left_sole": [0, fy, 0], "right_sole": [0, -fy, 0], "waist_height": robot.execution.h_w})
 
 
 def test_windows_join_c2_and_meet_every_constraint(talos):
-    seq = two_steps(talos)
-    r = solve_dance(talos, seq, window_s=2.2, overlap_s=1.0)
+    seq = three_steps(talos)
+    r = solve_dance(talos, seq, window_s=2.5, overlap_s=1.2)
     assert r.stats["n_windows"] >= 2
     assert r.success, r.summary()
     # one knot grid, and the C2 interpolant's gaps are closed across the junctions too
