@@ -227,6 +227,8 @@ def _solve_ocp(prob, out: Path, args) -> int:
         report["best_iterate_violation"] = res.best_violation
         report["timings_s"]["total_s"] = time.perf_counter() - t_all
         _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=json_default) + "\n"))
+        if (out / "motion.npz").exists():
+            _say(f"warning: {out / 'motion.npz'} is from an earlier run, not this one (left untouched)")
         where = f" in window {res.stats['window']}" if "window" in res.stats else ""
         print(f"ocp-dance: error: OCP failed{where} ({res.status}); violated: {', '.join(res.violated) or 'none re-checked'}; "
               f"last iterate in {out / 'failed_iterate.npz'}, best in {out / 'best_iterate.npz'}", file=sys.stderr)
