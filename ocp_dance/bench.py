@@ -100,11 +100,22 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
 
 
 def _ocp_figures(r, wall: float, n_knots: int, n_windows: int) -> dict:
+    """Figures of a solve; for a chain of windows the sums over the windows solved (a failed
+    chain's result is its failed window's, so the sums come from ``stats["windows"]``)."""
+    wins = r.stats.get("windows") or []
+    if wins:
+        build = sum(w["build_s"] for w in wins)
+        solve = sum(w["solve_s"] for w in wins)
+        iters = sum(w["iterations"] for w in wins)
+        knot_its = sum(w["iterations"] * w["n_knots"] for w in wins)
+    else:
+        build, solve, iters = r.build_time, r.solve_time, r.iterations
+        knot_its = iters * n_knots
     return {"success": r.success, "status": r.status, "violated": r.violated, "n_knots": n_knots,
-            "n_windows": n_windows, "build_s": r.build_time, "solve_s": r.solve_time,
-            "build_solve_s": r.build_time + r.solve_time, "wall_s": wall, "iterations": r.iterations,
-            "per_iteration_s": r.solve_time / max(r.iterations, 1),
-            "per_iteration_per_knot_ms": 1e3 * r.solve_time / max(r.iterations, 1) / n_knots}
+            "n_windows": n_windows, "n_windows_solved": len(wins) or 1, "build_s": build, "solve_s": solve,
+            "build_solve_s": build + solve, "wall_s": wall, "iterations": iters,
+            "per_iteration_s": solve / max(iters, 1),
+            "per_iteration_per_knot_ms": 1e3 * solve / max(knot_its, 1)}
 
 
 def format_bench(rep: dict) -> list[str]:
@@ -117,8 +128,8 @@ def format_bench(rep: dict) -> list[str]:
         out.append(f"  baseline (whole dance): {rep['baseline_s']:.1f} s")
     for key, label in (("excerpt", f"OCP first {rep['excerpt_s']:g} s"), ("full", "OCP whole dance")):
         f = rep[key]
-        out.append(f"  {label}: {'ok' if f['success'] else 'FAILED ' + str(f['violated'])}, {f['n_knots']} knots in "
-                   f"{f['n_windows']} window(s), build {f['build_s']:.1f} s + solve {f['solve_s']:.1f} s = "
+        state = "ok" if f["success"] else f"FAILED ({f['status']}; violated: {f['violated'] or 'none'})"
+        out.append(f"  {label}: {state}, {f['n_knots']} knots in {f['n_windows_solved']}/{f['n_windows']} window(s), build {f['build_s']:.1f} s + solve {f['solve_s']:.1f} s = "
                    f"{f['build_solve_s']:.1f} s, {f['iterations']} it, {f['per_iteration_s']:.3f} s/it "
                    f"({f['per_iteration_per_knot_ms']:.2f} ms/it/knot)")
     r = rep["ratios"]
