@@ -21,7 +21,7 @@ import pinocchio as pin
 from ..baseline.processors import task_trajectories
 from ..errors import OcpDanceError
 from ..motion import Motion
-from .problem import DanceProblem
+from .problem import DanceProblem, _rpy_to_rot
 from .transcription import GRAVITY, Nlp, c2_displacement, pyramid_rays, transcribe
 
 __all__ = ["NoSolutionFound", "SolveResult", "solve", "to_motion"]
@@ -184,10 +184,9 @@ def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, F:
         ftot = np.zeros(3)
         mom = np.zeros(3)
         for i in range(2):
-            Rs = _rz(stance[k, i, 2])
-            ps = np.array([stance[k, i, 0], stance[k, i, 1], 0.0])
+            pts = corner_points(nlp, stance[k, i])
             for j in range(4):
-                p = ps + Rs @ nlp.corners[j]
+                p = pts[j]
                 ftot += F[k, i, j]
                 mom += np.cross(p - c, F[k, i, j])
         r_lin = ftot - (dh.linear + np.array([0, 0, mg]))
@@ -196,9 +195,11 @@ def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, F:
     return {"pinocchio_integration_gap": gap, "pinocchio_dynamics": dyn}
 
 
-def _rz(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+def corner_points(nlp: Nlp, stance: np.ndarray) -> np.ndarray:
+    """(4, 3) [m] world points where a foot's corner forces act: the shrunk sole corners
+    ``nlp.corners`` placed at the planar stance pose ``stance`` (x, y, yaw) on the floor."""
+    R = _rpy_to_rot([0.0, 0.0, float(stance[2])])
+    return np.array([stance[0], stance[1], 0.0]) + nlp.corners @ R.T
 
 
 def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, derivatives: str = "structured",
@@ -362,9 +363,9 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
     for k in range(len(knots)):
         fz, m = 0.0, np.zeros(2)
         for i in range(2):
-            Rs = _rz(result.stance[k, i, 2])
+            pts = corner_points(nlp, result.stance[k, i])
             for j in range(4):
-                p = result.stance[k, i, 0:2] + (Rs @ nlp.corners[j])[:2]
+                p = pts[j, :2]
                 f = result.forces[k, i, j]
                 fz += f[2]
                 m += p * f[2]
