@@ -217,3 +217,58 @@ def test_windows_join_c2_and_meet_every_constraint(talos):
     assert ev["zmp_margin_min_m"] >= 0.01
     assert ev["support_slip_max_m"] < 1e-3
     assert ev["landing_err_max_m"] < 0.02
+
+
+def test_support_acceleration_is_the_baumgarte_of_the_sole_error(talos):
+    """The ``support_acceleration`` residual is e'' + 2 w e' + w^2 e of the sole error e (position
+    in world axes, orientation in the stance frame) along the knot's motion, with e', e''
+    from central differences of numeric Pinocchio placements. The dancer facing backwards
+    (stance yaw 3 rad) is the case that mixing world-axis angular rates with the
+    stance-frame orientation error gets wrong (it makes the roll/pitch damping negative)."""
+    import types
+
+    from ocp_dance.ocp.transcription import BAUMGARTE_W
+
+    fy = talos.foot_y
+    yaw = 3.0
+    c, s_ = np.cos(yaw), np.sin(yaw)
+    tasks = TaskSequence("test", 200, [Stand(0.0, 0.6), Step("left", 0.6, 1.2, [0.2, 2 * fy], 0.0, 0.0),
+                                       Stand(1.2, 2.0)],
+                         {"left_sole": [-s_ * fy, c * fy, yaw], "right_sole": [s_ * fy, -c * fy, yaw],
+                          "waist_height": talos.execution.h_w})
+    P = make_problem(talos, tasks, window=(0.0, 2.0), dt_ocp=0.04, upper=waving_arms(talos))
+    nlp = transcribe(P, coll_pairs=(), proxies=types.SimpleNamespace(spheres=(), pairs=np.zeros((0, 2), int)))
+    rng = np.random.default_rng(3)
+    k = 5  # double support
+    z = nlp.x0.reshape(P.n_knots, -1)[k].copy()
+    for name, scale in (("dq", 0.02), ("v", 0.5), ("a", 2.0)):
+        sl = nlp.x_blocks[name][0]
+        z[sl] += scale * rng.standard_normal(sl.stop - sl.start)
+    z[nlp.x_blocks["s"][0]] += 0.01 * rng.standard_normal(6)  # the feet off their stance poses
+    out = nlp.functions["knot"](z=z, par=nlp.par[:, k])
+    model, data = nlp.twin.model, nlp.twin.model.createData()
+    d = np.zeros(model.nv)
+    d[nlp.tv_free] = z[nlp.x_blocks["dq"][0]]
+    q = pin.integrate(model, nlp.q_nom[:, k], d)
+    v, a = nlp.vd[:, k].copy(), nlp.ad[:, k].copy()
+    v[nlp.tv_free] = z[nlp.x_blocks["v"][0]]
+    a[nlp.tv_free] = z[nlp.x_blocks["a"][0]]
+    stance = z[nlp.x_blocks["s"][0]].reshape(2, 3)
+    for i, tag in enumerate("lr"):
+        fid = model.getFrameId(talos.sole_frames[i])
+        Rs = pin.utils.rotate("z", stance[i, 2])
+
+        def err(tau):
+            pin.framesForwardKinematics(model, data, pin.integrate(model, q, tau * v + tau ** 2 / 2 * a))
+            M = data.oMf[fid]
+            pc = M.translation + M.rotation @ np.asarray(talos.sole_offsets[i])
+            E = Rs.T @ M.rotation
+            return np.concatenate([pc - [stance[i, 0], stance[i, 1], 0.0],
+                                   0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])])
+
+        eps = 1e-4
+        e0, ep, em = err(0.0), err(eps), err(-eps)
+        de, dde = (ep - em) / (2 * eps), (ep - 2 * e0 + em) / eps ** 2
+        np.testing.assert_allclose(np.asarray(out[f"sole_err_{tag}"]).ravel(), e0, atol=1e-10)
+        ref = dde + 2 * BAUMGARTE_W * de + BAUMGARTE_W ** 2 * e0
+        np.testing.assert_allclose(np.asarray(out[f"sole_acc_{tag}"]).ravel(), ref, atol=2e-5 * (1 + np.abs(ref).max()))

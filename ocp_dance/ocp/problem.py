@@ -177,7 +177,7 @@ class DanceProblem:
             ``"fixed"`` (the dancer's landing poses are constraints).
         initial: fixed first-knot state (window junction) or None (rest at the reference).
         weights, margins: see :class:`Weights`, :class:`Margins`.
-        rest_start, rest_end: zero velocity at the first / last knot.
+        rest_start, rest_end: zero velocity and acceleration at the first / last knot.
         solver: ``"ipopt"``.
         solver_options: passed to ``casadi.nlpsol`` (``{"ipopt": {...}}`` etc.).
     """
@@ -260,7 +260,7 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
             None holds the standing upper body.
         solver: one of :data:`SOLVERS`.
         solver_options: passed to ``casadi.nlpsol``.
-        rest_start, rest_end: zero velocity at the first / last knot.
+        rest_start, rest_end: zero velocity and acceleration at the first / last knot.
         landing: one of :data:`LANDING_MODES`.
         initial: fixed first-knot state (then ``rest_start`` is ignored).
         driven: the driven upper-body joints (default: those that move in ``upper`` inside

@@ -33,7 +33,15 @@ IPOPT_DEFAULTS = {"linear_solver": "mumps", "hessian_approximation": "exact", "t
                   "constr_viol_tol": 1e-8, "acceptable_iter": 10, "acceptable_tol": 1e-4,
                   "acceptable_constr_viol_tol": 1e-8, "acceptable_dual_inf_tol": 1e-2,
                   "acceptable_compl_inf_tol": 1e-6, "max_iter": 300, "print_level": 0,
-                  "mu_strategy": "adaptive", "bound_relax_factor": 0.0}
+                  "mu_strategy": "monotone", "bound_relax_factor": 0.0}
+
+
+#: IPOPT options of a collision round's re-solve: start from the previous solution and its
+#: multipliers with a small barrier parameter, instead of pushing it back into the interior
+#: (mu_init 0.1 would undo most of the previous solve).
+WARM_RESTART = {"warm_start_init_point": "yes", "mu_init": 1e-5, "warm_start_bound_push": 1e-8,
+                "warm_start_bound_frac": 1e-8, "warm_start_slack_bound_push": 1e-8,
+                "warm_start_slack_bound_frac": 1e-8, "warm_start_mult_bound_push": 1e-8}
 
 
 class NoSolutionFound(OcpDanceError):
@@ -238,6 +246,7 @@ def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, derivativ
     iters, solve_time, rounds = 0, 0.0, 0
     timing: dict[str, float] = {}
     xstart = nlp.x0 if x0 is None else np.clip(np.asarray(x0, float), nlp.lbx, nlp.ubx)
+    warm = None
     while True:
         t_b = time.perf_counter()
         best = _BestIterate(len(nlp.lbx), len(nlp.lbg), nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg)
@@ -249,10 +258,15 @@ def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, derivativ
             opts = {"ipopt": ipopt, "print_time": False, "expand": True, "iteration_callback": best}
         else:
             raise ValueError(f"derivatives must be 'structured' or 'expand', got {derivatives!r}")
+        if warm is not None:  # a collision round: the previous solution with its multipliers
+            opts["ipopt"] = {**ipopt, **WARM_RESTART}
         solver = ca.nlpsol("ocp", "ipopt", {"x": nlp.x, "f": nlp.f, "g": nlp.g}, opts)
         build += time.perf_counter() - t_b
         t1 = time.perf_counter()
-        sol = solver(x0=xstart, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+        args = dict(x0=xstart, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+        if warm is not None:
+            args.update(lam_x0=warm[0], lam_g0=warm[1])
+        sol = solver(**args)
         solve_time += time.perf_counter() - t1
         st = solver.stats()
         iters += int(st.get("iter_count", 0))
@@ -271,15 +285,31 @@ def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, derivativ
         say(f"self-collision: {len(miss)} (knot, pair) below the margin were not constrained; re-solving "
             f"with them (round {rounds})")
         t_b = time.perf_counter()
+        prev = nlp
         nlp = transcribe(P, coll_pairs=tuple(nlp.coll_pairs) + tuple(miss), proxies=nlp.proxies, codegen=nlp.codegen)
         build += time.perf_counter() - t_b
         xstart = xval
+        warm = (np.asarray(sol["lam_x"]).reshape(-1), _carry_multipliers(prev, nlp, np.asarray(sol["lam_g"]).reshape(-1)))
     res.iterations, res.build_time, res.solve_time = iters, build, solve_time
     res.best_x, res.best_violation = best.best_x, best.best
     res.stats = {"t_wall": timing, "collision_rounds": rounds, "n_collision_pairs": len(nlp.coll_pairs),
                  "n_x": int(len(nlp.lbx)), "n_g": int(len(nlp.lbg)), "n_knots": P.n_knots,
                  "total_s": time.perf_counter() - t0}
     return res
+
+
+def _carry_multipliers(old: Nlp, new: Nlp, lam_g: np.ndarray) -> np.ndarray:
+    """The constraint multipliers of ``old`` laid out for ``new`` (the same problem with more
+    self-collision rows appended to its (knot, pair) list): groups copied by name, the new
+    pairs' multipliers zero."""
+    out = np.zeros(len(new.lbg))
+    for g, sl in new.g_groups.items():
+        if g not in old.g_groups:
+            continue
+        o = old.g_groups[g]
+        n = min(sl.stop - sl.start, o.stop - o.start)
+        out[sl.start:sl.start + n] = lam_g[o.start:o.start + n]
+    return out
 
 
 def _result(nlp: Nlp, xval: np.ndarray, sol, st, tol_check: float) -> SolveResult:

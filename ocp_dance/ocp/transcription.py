@@ -94,8 +94,8 @@ GROUPS = {
     "initial_stance": "first knot's stance poses at the plan's (bounds) [m, rad]",
     "landing_fixed": "landing poses at the dancer's when problem.landing == 'fixed' (bounds) [m, rad]",
     "initial_state": "first knot's q, v, a at the previous window's (bounds)",
-    "rest_start": "zero velocity at the first knot (bounds)",
-    "rest_end": "zero velocity at the last knot (bounds)",
+    "rest_start": "zero velocity and acceleration at the first knot (bounds: a C2 start from a held pose)",
+    "rest_end": "zero velocity and acceleration at the last knot (bounds: a C2 stop into a held pose)",
 }
 
 #: Cost terms (order of the per-knot weight parameters).
@@ -131,6 +131,7 @@ class Nlp:
             coll_pairs: (knot, pair) indices constrained by ``self_collision``.
         functions: per-knot ``knot`` (z, par) and per-interval ``interval`` SX functions, and
             the assembled ``hess_lag`` / ``jac_g`` (casadi.nlpsol signatures).
+        par: (n_par, K) the per-knot parameters of ``functions["knot"]``.
         build_time: [s].
     """
 
@@ -164,6 +165,7 @@ class Nlp:
     build_time: float = 0.0
     codegen: bool = False
     functions: dict = field(default_factory=dict)
+    par: np.ndarray | None = None
 
     def block(self, xval: np.ndarray, name: str) -> np.ndarray:
         """(rows, K) values of the named block in a numeric x (n_x,) (x is knot-major)."""
@@ -290,9 +292,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     P = problem
     W, M = P.weights, P.margins
     if proxies is None:
-        from ..robots.proxies import fit_leg_proxies
-
-        proxies = fit_leg_proxies(robot)
+        proxies = default_proxies(robot)
     kit = _kit(P, proxies, codegen)
     (twin, q_idx, v_idx, tq_free, tv_free, tq_drv, tv_drv, nq_t, nv_t, nv, nd, nz, mass, mg, nterm, corners_local,
      o_par, npar, F_knot, names, knot_sizes, row0, n_r, F_int, n_gap, n_int, n_c, fns) = (
@@ -548,7 +548,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     else:
         bound("initial_stance", xi("s", range(6), [0]), refs.stance[0].reshape(-1), refs.stance[0].reshape(-1))
         if P.rest_start:
-            bound("rest_start", xi("v", range(nv), [0]), 0.0, 0.0)
+            bound("rest_start", np.concatenate([xi("v", range(nv), [0]), xi("a", range(nv), [0])]), 0.0, 0.0)
     if P.landing == "fixed" and P.landing_knots:
         idx, val = [], []
         for k, st in P.landing_knots.items():
@@ -557,7 +557,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
             val += list(refs.stance[k, i])
         bound("landing_fixed", np.array(idx, int), np.array(val), np.array(val))
     if P.rest_end:
-        bound("rest_end", xi("v", range(nv), [K - 1]), 0.0, 0.0)
+        bound("rest_end", np.concatenate([xi("v", range(nv), [K - 1]), xi("a", range(nv), [K - 1])]), 0.0, 0.0)
 
     # ---------------- costs (named terms x weights, trapezoid time weights in the parameters)
     CT = R["cost_terms"]  # (nterm, K)
@@ -587,6 +587,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
               corners_local, proxies, tuple(coll_pairs), 0.0, bool(codegen),
               {"knot": F_knot, "interval": F_int, "hess_lag": hess_lag, "jac_g": jac_g, "grad_f": grad_f,
                "collision": kit["C_fun"]})
+    nlp.par = PAR
     nlp.build_time = time.perf_counter() - t_build
     return nlp
 
@@ -601,6 +602,21 @@ def landing_side(problem: DanceProblem, k: int, side: str) -> set:
 def _inside_contact(problem: DanceProblem, t: float, side: str) -> bool:
     """Whether ``side`` is in contact at time t [s]: False strictly inside one of its STEPs."""
     return not any(st.foot == side and st.t0 < t < st.tf for st in problem.tasks.steps)
+
+
+_PROXIES: dict = {}
+
+
+def default_proxies(robot):
+    """:func:`~ocp_dance.robots.proxies.fit_leg_proxies` of a robot, fitted once per process
+    (about 1 s each; the windows of a dance and the collision rounds share them, and with
+    them the cached per-knot functions of :func:`_kit`, whose key holds the proxies' id)."""
+    from ..robots.proxies import fit_leg_proxies
+
+    key = (robot.name, str(robot.urdf))
+    if key not in _PROXIES:
+        _PROXIES[key] = fit_leg_proxies(robot)
+    return _PROXIES[key]
 
 
 #: Per-knot functions of a (robot, joint sets, frozen joints, margins, proxies, codegen):
@@ -690,11 +706,18 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
         lin = ca.jacobian(pce, eps)
         dR = ca.reshape(ca.jacobian(ca.reshape(Re, 9, 1), eps), 3, 3)
         om = _vee(ca.mtimes(dR, Re.T))
-        acc = ca.vertcat(ca.jacobian(lin, eps), ca.jacobian(om, eps))
         vel_i = ca.substitute(ca.vertcat(lin, om), eps, 0)
         sole_vel.append(vel_i)
         wb = BAUMGARTE_W
-        sole_acc.append(ca.substitute(acc, eps, 0) + 2 * wb * vel_i + wb ** 2 * sole_sup[-1])
+        # Baumgarte on e = sole_sup itself (position in world axes, orientation error in the
+        # stance frame; Rs constant in contact): e'' + 2 w e' + w^2 e with e', e'' the exact
+        # time derivatives of e along the knot's motion. (World-axis angular rates against the
+        # stance-frame error would turn the roll/pitch damping negative for a stance yaw
+        # beyond ±90 deg: the soles of a dancer facing backwards tilted exponentially.)
+        e_eps = ca.vertcat(pce - ps, _rot_err(Rs, Re))
+        de = ca.jacobian(e_eps, eps)
+        dde = ca.jacobian(de, eps)
+        sole_acc.append(ca.substitute(dde + 2 * wb * de, eps, 0) + wb ** 2 * sole_sup[-1])
         corner_z.append(ca.vertcat(*[(pc + ca.mtimes(Rf, ca.DM(c)))[2] for c in floor_corners]))
         mom_c = ca.SX.zeros(3)
         fz_foot = 0
