@@ -272,3 +272,47 @@ def test_support_acceleration_is_the_baumgarte_of_the_sole_error(talos):
         np.testing.assert_allclose(np.asarray(out[f"sole_err_{tag}"]).ravel(), e0, atol=1e-10)
         ref = dde + 2 * BAUMGARTE_W * de + BAUMGARTE_W ** 2 * e0
         np.testing.assert_allclose(np.asarray(out[f"sole_acc_{tag}"]).ravel(), ref, atol=2e-5 * (1 + np.abs(ref).max()))
+
+
+def test_interval_velocity_gap_is_the_interpolants_true_end_velocity(step_problem):
+    """The integration group's velocity rows vanish exactly when v_k+1 is the velocity of the
+    interpolant q(s) = integrate(q_k, d(s)) at s = h, by central differences of Pinocchio's
+    integrate/difference (for the free-flyer the local twist, not d'(h), which on SE(3) would
+    leave a velocity kink at every knot while the waist turns)."""
+    import types
+
+    P = step_problem
+    nlp = transcribe(P, coll_pairs=(), proxies=types.SimpleNamespace(spheres=(), pairs=np.zeros((0, 2), int)))
+    model = nlp.twin.model
+    fr = nlp.tv_free
+    nvf = len(fr)
+    rng = np.random.default_rng(7)
+    k, h = 10, float(nlp.h[10])
+    Z = nlp.x0.reshape(P.n_knots, -1)
+    z0, z1 = Z[k].copy(), Z[k + 1].copy()
+    sl_dq, sl_v, sl_a = (nlp.x_blocks[n][0] for n in ("dq", "v", "a"))
+    z0[sl_v] = rng.standard_normal(nvf)
+    z0[sl_v][3:6] *= 3.0  # a fast waist turn
+    z0[sl_a] = 5 * rng.standard_normal(nvf)
+    z1[sl_a] = 5 * rng.standard_normal(nvf)
+
+    def full(dv):
+        d = np.zeros(model.nv)
+        d[fr] = dv
+        return d
+
+    qa = pin.integrate(model, nlp.q_nom[:, k], full(z0[sl_dq]))
+
+    def q_at(s_):
+        return pin.integrate(model, qa, full(c2_displacement(z0[sl_v], z0[sl_a], z1[sl_a], h, s_)))
+
+    eps = 1e-6
+    v_end = 0.5 * (pin.difference(model, q_at(h - eps), q_at(h)) + pin.difference(model, q_at(h), q_at(h + eps))) / eps
+    z1[sl_dq] = pin.difference(model, nlp.q_nom[:, k + 1], q_at(h))[fr]
+    z1[sl_v] = v_end[fr]
+    gap = np.asarray(nlp.functions["interval"](z0, z1, nlp.q_nom[:, k], nlp.q_nom[:, k + 1], h)).ravel()
+    np.testing.assert_allclose(gap[:nvf], 0.0, atol=1e-9)         # configuration rows
+    np.testing.assert_allclose(gap[nvf:2 * nvf], 0.0, atol=1e-6)  # velocity rows
+    # the naive d'(h) differs on the free-flyer by far more than that
+    naive = z0[sl_v] + h * (z0[sl_a] + z1[sl_a]) / 2
+    assert np.abs(naive[:6] - v_end[fr][:6]).max() > 1e-3

@@ -37,9 +37,9 @@ IPOPT_DEFAULTS = {"linear_solver": "mumps", "hessian_approximation": "exact", "t
 
 
 #: IPOPT options of a collision round's re-solve: start from the previous solution and its
-#: multipliers with a small barrier parameter, instead of pushing it back into the interior
-#: (mu_init 0.1 would undo most of the previous solve).
-WARM_RESTART = {"warm_start_init_point": "yes", "mu_init": 1e-5, "warm_start_bound_push": 1e-8,
+#: multipliers, barrier 1e-2 (measured on the CMU Charleston, 544 pairs added: 0.1 wanders
+#: off for 90+ iterations, 1e-5 crawls at step sizes of 1e-3, 1e-2 converges in 17).
+WARM_RESTART = {"warm_start_init_point": "yes", "mu_init": 1e-2, "warm_start_bound_push": 1e-8,
                 "warm_start_bound_frac": 1e-8, "warm_start_slack_bound_push": 1e-8,
                 "warm_start_slack_bound_frac": 1e-8, "warm_start_mult_bound_push": 1e-8}
 
@@ -172,18 +172,25 @@ def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, F:
                       stance: np.ndarray) -> dict[str, float]:
     """Integration gaps and centroidal dynamics residual re-computed with numeric Pinocchio
     on the twin's model (free + driven joints; tangent v, a (K, nv_t) with the driven rows):
-    max |difference(q_k+1, integrate(q_k, d(h)))| over the free rows [m, rad] and
+    max |difference(q_k+1, integrate(q_k, d(h)))| and max |v_k+1 - dq/dt(h)| over the free rows
+    [m, rad, m/s, rad/s] (dq/dt(h): the interpolant's velocity at the interval's end by
+    central differences of Pinocchio's integrate / difference) and
     max |sum f - (dh_lin + m g)|, |sum (p - c) x f - dh_ang| divided by m g [-, m]."""
     model = nlp.twin.model
     data = model.createData()
     fr = nlp.tv_free
     gap = 0.0
+    eps = 1e-6
     for k, hk in enumerate(nlp.h):
-        d = np.zeros(model.nv)
-        d[fr] = c2_displacement(v[k, fr], a[k, fr], a[k + 1, fr], hk, hk)
-        pred = pin.integrate(model, qr[k], d)
+        def q_at(s_):
+            d = np.zeros(model.nv)
+            d[fr] = c2_displacement(v[k, fr], a[k, fr], a[k + 1, fr], hk, s_)
+            return pin.integrate(model, qr[k], d)
+
+        pred, before, after = q_at(hk), q_at(hk - eps), q_at(hk + eps)
         gap = max(gap, float(np.max(np.abs(pin.difference(model, qr[k + 1], pred)[fr]))))
-        gap = max(gap, float(np.max(np.abs(v[k + 1, fr] - v[k, fr] - hk * (a[k, fr] + a[k + 1, fr]) / 2))))
+        v_end = 0.5 * (pin.difference(model, before, pred) + pin.difference(model, pred, after)) / eps
+        gap = max(gap, float(np.max(np.abs(v[k + 1, fr] - v_end[fr]))))
     mg = nlp.twin.mass * GRAVITY
     dyn = 0.0
     for k in range(len(qr)):
@@ -277,7 +284,7 @@ def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, derivativ
         res = _result(nlp, xval, sol, st, tol_check)
         if not res.solver_success or rounds >= collision_rounds or nlp.proxies is None or not len(nlp.proxies.pairs):
             break
-        miss = [kp for kp in screen_collision_pairs(P, nlp.proxies, res.q, P.margins.collision - 1e-4)
+        miss = [kp for kp in screen_collision_pairs(P, nlp.proxies, res.q, P.margins.collision - 0.5 * tol_check)
                 if kp not in set(nlp.coll_pairs)]
         if not miss:
             break

@@ -89,7 +89,7 @@ GROUPS = {
     "self_collision": "leg proxy sphere distances >= margins.collision on the screened (knot, pair) set [m]",
     "no_contact_force": "zero force on a swinging foot (bounds) [m g]",
     "joint_position_limits": "URDF position limits (bounds) [rad]",
-    "knee_margin": "knee flexion >= theta_s (bounds) [rad]",
+    "knee_margin": "knee flexion >= theta_s + margins.joint (bounds; the margin covers the interpolant between knots) [rad]",
     "joint_velocity_limits": "URDF velocity limits (bounds) [rad/s]",
     "initial_stance": "first knot's stance poses at the plan's (bounds) [m, rad]",
     "landing_fixed": "landing poses at the dancer's when problem.landing == 'fixed' (bounds) [m, rad]",
@@ -519,11 +519,11 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
             for_k.append(k * nz + r_)
             qnk = q_nom[tq_free[r_ + 1], k]
             if robot.knee_bend > 0:
-                lo_k.append(robot.knee_straight[side] + robot.execution.theta_s - qnk)
+                lo_k.append(robot.knee_straight[side] + robot.execution.theta_s + M.joint - qnk)
                 hi_k.append(np.inf)
             else:
                 lo_k.append(-np.inf)
-                hi_k.append(robot.knee_straight[side] - robot.execution.theta_s - qnk)
+                hi_k.append(robot.knee_straight[side] - robot.execution.theta_s - M.joint - qnk)
     bound("knee_margin", np.array(for_k, int), np.array(lo_k), np.array(hi_k))
     vm = np.tile(robot.v_max[fv], K)
     bound("joint_velocity_limits", xi("v", range(6, nv), allk), -vm, vm)
@@ -820,7 +820,18 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
     ce = _config_error(q_pred, qb)
     err = ca.vertcat(*[ce[int(r)] for r in tv_free])
     hold = z1[3 * nv + 32:] - z[3 * nv + 32:]
-    gap = ca.vertcat(err, v1 - (v0 + hs * (a0 + a1) / 2), hold)
+    # velocity at the interval's end: d'(h) for the 1-dof joints; for the free-flyer the local
+    # twist of q(s) = integrate(q_k, d(s)) at s = h, (R^T p', vee(R^T R')), which is not d'(h) on
+    # SE(3) (d'(h) would leave a kink of O(h |w| |v|) at every knot: a 5 ms finite difference
+    # reads it as an acceleration spike, up to 8 cm of ZMP on a fast turn)
+    s_in = ca.SX.sym("s_in")
+    q_s = twin.integrate_fn(qa, ca.mtimes(Pv, c2_displacement(v0, a0, a1, hs, s_in)))
+    R_s = quat_to_rot(q_s[3:7])
+    dR_s = ca.reshape(ca.jacobian(ca.reshape(R_s, 9, 1), s_in), 3, 3)
+    tw_end = ca.substitute(ca.vertcat(ca.mtimes(R_s.T, ca.jacobian(q_s[0:3], s_in)), _vee(ca.mtimes(R_s.T, dR_s))),
+                           s_in, hs)
+    vel_end = ca.vertcat(tw_end, (v0 + hs * (a0 + a1) / 2)[6:])
+    gap = ca.vertcat(err, v1 - vel_end, hold)
     n_gap = gap.numel()
     n_int = 2 * nv
     F_int = ca.Function("interval", [z, z1, qn0, qn1, hs], [gap])

@@ -221,7 +221,10 @@ def avoid_arm_collisions(robot: Robot, t: np.ndarray, upper_q: np.ndarray, margi
             mask[np.searchsorted(checked, frames)] = True
             bump = np.zeros(n)
             for a, b in _runs(mask):
-                bump = np.maximum(bump, _tukey(t, t[checked[a]], t[checked[b - 1]], pad))
+                # smooth union (C1 like each window; a max of two windows that overlap would
+                # leave a velocity kink where they cross: on the CMU Charleston, 0.24 rad/s in
+                # one sample, read by the evaluator as a 7 cm ZMP spike)
+                bump = 1.0 - (1.0 - bump) * (1.0 - _tukey(t, t[checked[a]], t[checked[b - 1]], pad))
             col = uq[:, info["col"]]
             new = np.where(bump > 0, np.clip(col + info["dir"] * step * bump, info["lo"], info["hi"]), col)
             changed |= new != col
