@@ -208,11 +208,17 @@ def test_windows_join_c2_and_meet_every_constraint(talos):
     fr = r.nlp.tv_free
     for k in range(len(r.t) - 1):
         h = r.t[k + 1] - r.t[k]
-        d = np.zeros(model.nv)
-        d[fr] = c2_displacement(r.v[k, fr], r.a[k, fr], r.a[k + 1, fr], h, h)
-        pred = pin.integrate(model, r.q_reduced[k], d)
+
+        def q_at(s_):
+            d = np.zeros(model.nv)
+            d[fr] = c2_displacement(r.v[k, fr], r.a[k, fr], r.a[k + 1, fr], h, s_)
+            return pin.integrate(model, r.q_reduced[k], d)
+
+        eps = 1e-6
+        pred = q_at(h)
         assert np.abs(pin.difference(model, r.q_reduced[k + 1], pred)[fr]).max() < 1e-6
-        assert np.abs(r.v[k + 1, fr] - r.v[k, fr] - h * (r.a[k, fr] + r.a[k + 1, fr]) / 2).max() < 1e-6
+        v_end = 0.5 * (pin.difference(model, q_at(h - eps), pred) + pin.difference(model, pred, q_at(h + eps))) / eps
+        assert np.abs(r.v[k + 1, fr] - v_end[fr]).max() < 1e-5  # C1 across knots and junctions
     ev = evaluate(to_motion(r), seq, talos, collision_stride=10).metrics
     assert ev["zmp_margin_min_m"] >= 0.01
     assert ev["support_slip_max_m"] < 1e-3

@@ -95,7 +95,7 @@ GROUPS = {
     "landing_fixed": "landing poses at the dancer's when problem.landing == 'fixed' (bounds) [m, rad]",
     "initial_state": "first knot's q, v, a at the previous window's (bounds)",
     "rest_start": "zero velocity and acceleration at the first knot (bounds: a C2 start from a held pose)",
-    "rest_end": "zero velocity and acceleration at the last knot (bounds: a C2 stop into a held pose)",
+    "rest_end": "zero root and torso velocity and acceleration at the last knot (bounds: a C2 stop into a held pose; the held soles stop the legs)",
 }
 
 #: Cost terms (order of the per-knot weight parameters).
@@ -397,7 +397,9 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
         for k in range(K):
             if not contact[k, i]:
                 continue
-            if P.initial is None or k > 0:
+            if k > 0 or (P.initial is None and not P.rest_start):
+                # (at a rest start, v = a = 0 and the first knot's support_pose already give
+                # e = e' = e'' = 0: the Baumgarte row would repeat them)
                 acc_k[i].append(k)
             if k > 0 and contact[k - 1, i]:
                 continue
@@ -557,7 +559,16 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
             val += list(refs.stance[k, i])
         bound("landing_fixed", np.array(idx, int), np.array(val), np.array(val))
     if P.rest_end:
-        bound("rest_end", np.concatenate([xi("v", range(nv), [K - 1]), xi("a", range(nv), [K - 1])]), 0.0, 0.0)
+        # root and torso only: with both soles held (the Baumgarte rows up to the last knot)
+        # the legs come to rest with them, and bounding the leg rows too would repeat, in the
+        # soles' 12 directions, what the contact rows already fix (IPOPT then stalls, its
+        # multipliers unbounded: measured on the one-step problem and the dance's last window)
+        legs = set(robot.leg_joints[FEET[0]]) | set(robot.leg_joints[FEET[1]])
+        tm = twin.model
+        body = [r for r, tv in enumerate(tv_free)
+                if not any(tm.names[j] in legs and tm.joints[j].idx_v <= tv < tm.joints[j].idx_v + tm.joints[j].nv
+                           for j in range(1, tm.njoints))]
+        bound("rest_end", np.concatenate([xi("v", body, [K - 1]), xi("a", body, [K - 1])]), 0.0, 0.0)
 
     # ---------------- costs (named terms x weights, trapezoid time weights in the parameters)
     CT = R["cost_terms"]  # (nterm, K)
