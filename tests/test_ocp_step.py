@@ -9,6 +9,8 @@ dance cut into overlapping windows joins them C2 and meets every constraint.
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -27,12 +29,31 @@ def talos():
     return load_robot("talos")
 
 
-def one_step(robot, dx: float) -> TaskSequence:
-    """Stand 0-0.6 s, left STEP of ``dx`` [m] forward 0.6-1.2 s, stand until 2.0 s."""
+def one_step(robot, dx: float, yaw: float = 0.0) -> TaskSequence:
+    """Stand 0-0.6 s, left STEP of ``dx`` [m] forward 0.6-1.2 s, stand until 2.0 s; the dancer
+    starts facing ``yaw`` [rad] (the STEP is in the support sole's frame)."""
     fy = robot.foot_y
+    c, s_ = np.cos(yaw), np.sin(yaw)
     step = Step("left", 0.6, 1.2, [dx, 2 * fy], 0.0, 0.0)
     return TaskSequence("test", 200, [Stand(0.0, 0.6), step, Stand(1.2, 2.0)],
-                        {"left_sole": [0, fy, 0], "right_sole": [0, -fy, 0], "waist_height": robot.execution.h_w})
+                        {"left_sole": [-s_ * fy, c * fy, yaw], "right_sole": [s_ * fy, -c * fy, yaw],
+                         "waist_height": robot.execution.h_w})
+
+
+#: no leg proxies: a transcription without the self-collision group (derivative tests)
+NO_PROXIES = types.SimpleNamespace(spheres=(), pairs=np.zeros((0, 2), int))
+
+
+def interpolant_end(model, q_k, rows, v0, a0, a1, h, eps=1e-6):
+    """(q(h), dq/dt(h)) of q(s) = integrate(q_k, c2_displacement(...)) on the tangent ``rows``,
+    the velocity by central differences of Pinocchio's integrate / difference."""
+    def q_at(s_):
+        d = np.zeros(model.nv)
+        d[rows] = c2_displacement(v0, a0, a1, h, s_)
+        return pin.integrate(model, q_k, d)
+
+    q_h = q_at(h)
+    return q_h, 0.5 * (pin.difference(model, q_at(h - eps), q_h) + pin.difference(model, q_h, q_at(h + eps))) / eps
 
 
 def waving_arms(robot, t_end: float = 2.0):
@@ -208,16 +229,8 @@ def test_windows_join_c2_and_meet_every_constraint(talos):
     fr = r.nlp.tv_free
     for k in range(len(r.t) - 1):
         h = r.t[k + 1] - r.t[k]
-
-        def q_at(s_):
-            d = np.zeros(model.nv)
-            d[fr] = c2_displacement(r.v[k, fr], r.a[k, fr], r.a[k + 1, fr], h, s_)
-            return pin.integrate(model, r.q_reduced[k], d)
-
-        eps = 1e-6
-        pred = q_at(h)
+        pred, v_end = interpolant_end(model, r.q_reduced[k], fr, r.v[k, fr], r.a[k, fr], r.a[k + 1, fr], h)
         assert np.abs(pin.difference(model, r.q_reduced[k + 1], pred)[fr]).max() < 1e-6
-        v_end = 0.5 * (pin.difference(model, q_at(h - eps), pred) + pin.difference(model, pred, q_at(h + eps))) / eps
         assert np.abs(r.v[k + 1, fr] - v_end[fr]).max() < 1e-5  # C1 across knots and junctions
     ev = evaluate(to_motion(r), seq, talos, collision_stride=10).metrics
     assert ev["zmp_margin_min_m"] >= 0.01
@@ -231,19 +244,10 @@ def test_support_acceleration_is_the_baumgarte_of_the_sole_error(talos):
     from central differences of numeric Pinocchio placements. The dancer facing backwards
     (stance yaw 3 rad) is the case that mixing world-axis angular rates with the
     stance-frame orientation error gets wrong (it makes the roll/pitch damping negative)."""
-    import types
-
     from ocp_dance.ocp.transcription import BAUMGARTE_W
 
-    fy = talos.foot_y
-    yaw = 3.0
-    c, s_ = np.cos(yaw), np.sin(yaw)
-    tasks = TaskSequence("test", 200, [Stand(0.0, 0.6), Step("left", 0.6, 1.2, [0.2, 2 * fy], 0.0, 0.0),
-                                       Stand(1.2, 2.0)],
-                         {"left_sole": [-s_ * fy, c * fy, yaw], "right_sole": [s_ * fy, -c * fy, yaw],
-                          "waist_height": talos.execution.h_w})
-    P = make_problem(talos, tasks, window=(0.0, 2.0), dt_ocp=0.04, upper=waving_arms(talos))
-    nlp = transcribe(P, coll_pairs=(), proxies=types.SimpleNamespace(spheres=(), pairs=np.zeros((0, 2), int)))
+    P = make_problem(talos, one_step(talos, 0.2, yaw=3.0), window=(0.0, 2.0), dt_ocp=0.04, upper=waving_arms(talos))
+    nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)
     rng = np.random.default_rng(3)
     k = 5  # double support
     z = nlp.x0.reshape(P.n_knots, -1)[k].copy()
@@ -285,10 +289,8 @@ def test_interval_velocity_gap_is_the_interpolants_true_end_velocity(step_proble
     interpolant q(s) = integrate(q_k, d(s)) at s = h, by central differences of Pinocchio's
     integrate/difference (for the free-flyer the local twist, not d'(h), which on SE(3) would
     leave a velocity kink at every knot while the waist turns)."""
-    import types
-
     P = step_problem
-    nlp = transcribe(P, coll_pairs=(), proxies=types.SimpleNamespace(spheres=(), pairs=np.zeros((0, 2), int)))
+    nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)
     model = nlp.twin.model
     fr = nlp.tv_free
     nvf = len(fr)
@@ -302,19 +304,11 @@ def test_interval_velocity_gap_is_the_interpolants_true_end_velocity(step_proble
     z0[sl_a] = 5 * rng.standard_normal(nvf)
     z1[sl_a] = 5 * rng.standard_normal(nvf)
 
-    def full(dv):
-        d = np.zeros(model.nv)
-        d[fr] = dv
-        return d
-
-    qa = pin.integrate(model, nlp.q_nom[:, k], full(z0[sl_dq]))
-
-    def q_at(s_):
-        return pin.integrate(model, qa, full(c2_displacement(z0[sl_v], z0[sl_a], z1[sl_a], h, s_)))
-
-    eps = 1e-6
-    v_end = 0.5 * (pin.difference(model, q_at(h - eps), q_at(h)) + pin.difference(model, q_at(h), q_at(h + eps))) / eps
-    z1[sl_dq] = pin.difference(model, nlp.q_nom[:, k + 1], q_at(h))[fr]
+    d0 = np.zeros(model.nv)
+    d0[fr] = z0[sl_dq]
+    qa = pin.integrate(model, nlp.q_nom[:, k], d0)
+    q_h, v_end = interpolant_end(model, qa, fr, z0[sl_v], z0[sl_a], z1[sl_a], h)
+    z1[sl_dq] = pin.difference(model, nlp.q_nom[:, k + 1], q_h)[fr]
     z1[sl_v] = v_end[fr]
     gap = np.asarray(nlp.functions["interval"](z0, z1, nlp.q_nom[:, k], nlp.q_nom[:, k + 1], h)).ravel()
     np.testing.assert_allclose(gap[:nvf], 0.0, atol=1e-9)         # configuration rows

@@ -597,8 +597,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
               np.concatenate(lbg), np.concatenate(ubg), x_blocks, g_groups, bound_groups, q_nom, vd, ad, h,
               corners_local, proxies, tuple(coll_pairs), 0.0, bool(codegen),
               {"knot": F_knot, "interval": F_int, "hess_lag": hess_lag, "jac_g": jac_g, "grad_f": grad_f,
-               "collision": kit["C_fun"]})
-    nlp.par = PAR
+               "collision": kit["C_fun"]}, PAR)
     nlp.build_time = time.perf_counter() - t_build
     return nlp
 
