@@ -174,6 +174,36 @@ def cmd_solve(args) -> int:
     return 0
 
 
+def _landing_deviation(prep, steps: list[dict], margins) -> list[dict]:
+    """Per STEP: the landing error, and whether the dancer's own step is reachable by the legs:
+    ``nominal_leg_clearance_m``, the smallest distance between the two legs' proxy spheres (the
+    OCP's self-collision model) along the task motion's nominal (leg IK of the dancer's step,
+    landing included) from the STEP's t0 to tf. Below ``margins.collision`` the dancer's step
+    cannot be taken as is, and the OCP must move the landing (``reachable`` False)."""
+    import numpy as np
+
+    from .ocp.problem import nominal_body
+    from .ocp.transcription import default_proxies
+    from .robots.proxies import sphere_distances
+
+    robot = prep.robot
+    proxies = default_proxies(robot)
+    data = robot.model.createData()
+    by_tf = {round(st.tf, 9): st for st in prep.tasks.steps}
+    out = []
+    for s_ in steps:
+        row = {k: s_[k] for k in ("step", "foot", "tf_s", "err_m", "yaw_err_rad")}
+        st = by_tf.get(round(s_["tf_s"], 9)) or min(prep.tasks.steps, key=lambda x: abs(x.tf - s_["tf_s"]))
+        if len(proxies.pairs):
+            t = np.linspace(st.t0, st.tf, max(3, int(round((st.tf - st.t0) / 0.02)) + 1))
+            Q = nominal_body(robot, prep.tasks, t)
+            d = min(float(np.min(sphere_distances(robot, proxies, q, data))) for q in Q)
+            row["nominal_leg_clearance_m"] = d
+            row["reachable"] = bool(d >= margins.collision)
+        out.append(row)
+    return out
+
+
 def _solve_ocp(prob, out: Path, args) -> int:
     """`solve --method ocp`: the whole-body OCP, window by window for long dances.
 
@@ -200,10 +230,19 @@ def _solve_ocp(prob, out: Path, args) -> int:
     plan = plan_windows(prep.tasks, seq[0].t0, seq[-1].tf, opts.window_s, opts.overlap_s)
     _say(f"OCP: {seq[-1].tf - seq[0].t0:.1f} s in {len(plan)} window(s) of about {opts.window_s:g} s, "
          f"knots every {opts.dt_ocp:g} s; IPOPT{' with compiled derivatives' if opts.codegen else ''}")
+    guess, t_guess = None, 0.0
+    if opts.warm_start == "baseline":
+        from .baseline.generate import generate, options_from_table
+
+        t0 = time.perf_counter()
+        _say("OCP warm start: generating the baseline's motion")
+        guess = generate(prep.robot, prep.tasks, prep.upper_t, prep.upper_q,
+                         options_from_table(prob.tables.get("baseline", {}), prob.path)).motion
+        t_guess = time.perf_counter() - t0
     t0 = time.perf_counter()
     res = solve_dance(prep.robot, prep.tasks, upper=(prep.upper_t, prep.upper_q), dt_ocp=opts.dt_ocp,
                       window_s=opts.window_s, overlap_s=opts.overlap_s, progress=_say, codegen=opts.codegen,
-                      weights=opts.weights, margins=opts.margins, landing=opts.landing,
+                      guess=guess, weights=opts.weights, margins=opts.margins, landing=opts.landing,
                       solver_options={"ipopt": {"max_iter": opts.max_iter}})
     t_ocp = time.perf_counter() - t0
     _say(res.summary())
@@ -215,8 +254,10 @@ def _solve_ocp(prob, out: Path, args) -> int:
         "violations": res.violations, "violated": res.violated, "cost_terms": res.cost_terms,
         "options": {"dt_ocp": opts.dt_ocp, "window_s": opts.window_s, "overlap_s": opts.overlap_s,
                     "landing": opts.landing, "codegen": opts.codegen, "max_iter": opts.max_iter,
+                    "warm_start": opts.warm_start,
                     "weights": vars(opts.weights), "margins": vars(opts.margins)},
-        "timings_s": {**prep.timings, "build_s": res.build_time, "solve_s": res.solve_time, "ocp_total_s": t_ocp,
+        "timings_s": {**prep.timings, "warm_start_s": t_guess, "build_s": res.build_time, "solve_s": res.solve_time,
+                      "ocp_total_s": t_ocp,
                       "per_iteration_s": res.solve_time / max(res.iterations, 1)},
     }
     if not res.success:
@@ -238,8 +279,7 @@ def _solve_ocp(prob, out: Path, args) -> int:
     ev = evaluate(motion, prep.tasks, prep.robot)
     report["timings_s"]["evaluate_s"] = time.perf_counter() - t0
     report["evaluation"] = ev.metrics
-    report["landing_deviation"] = [{k: s_[k] for k in ("step", "foot", "tf_s", "err_m", "yaw_err_rad")}
-                                   for s_ in ev.metrics.get("landing_steps") or []]
+    report["landing_deviation"] = _landing_deviation(prep, ev.metrics.get("landing_steps") or [], opts.margins)
     report["timings_s"]["total_s"] = time.perf_counter() - t_all
     motion.stats = report
     refined = _refined_tasks(prep.tasks, res)

@@ -27,6 +27,8 @@ from .tasks.model import TaskSequence
 #: balance controller sampled at 25-50 Hz can see. 6 Hz (4th-order Butterworth, filtfilt)
 #: keeps the dance (deviation <= 0.03 rad there) and brings the peak to 46 rad/s^2.
 UPPER_BODY_CUTOFF_HZ = 6.0
+#: [m] clearance kept between the retargeted arms and the nominal legs (see prepare).
+ARM_LEG_MARGIN = 0.04
 
 
 def lowpass_joint_angles(q: np.ndarray, rate_hz: float, cutoff_hz: float) -> np.ndarray:
@@ -133,10 +135,16 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     # the limiter clips velocities (acceleration kinks): smooth again, then clip into the range
     uq = np.clip(lowpass_joint_angles(uq, 1.0 / robot.execution.dt, float(cutoff)), lo, hi)
     # arms kept clear of the body (the paper's upper-body adaptation has no collision step;
-    # without it the baseline's leg rules cannot remove arm-body collisions)
+    # without it the baseline's leg rules cannot remove arm-body collisions), checked
+    # against the legs' nominal motion of the task sequence, with 4 cm of room to the legs
+    # for the generated motions' departures from that nominal (against the standing legs, a
+    # hand on mct_dance passed 35 mm into the thigh of the swaying dancer; with 1 cm of
+    # room against the nominal, the OCP's legs still met it by 9 mm)
+    from .ocp.problem import nominal_body
     from .retarget.avoid import avoid_arm_collisions
 
-    uq, avoid = avoid_arm_collisions(robot, ut, uq)
+    uq, avoid = avoid_arm_collisions(robot, ut, uq, leg_margin=ARM_LEG_MARGIN,
+                                     body_q=nominal_body(robot, seq, ut, uq))
     report = dict(ub.report)
     report["arm_collision_avoidance"] = {side: vars(r) for side, r in avoid.sides.items()}
     say("upper body: " + "; ".join(f"{side} arm collisions {r.frames_before} -> {r.frames_after} frames, "

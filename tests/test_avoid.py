@@ -121,3 +121,99 @@ def test_bad_shapes(robot):
         avoid_arm_collisions(robot, t, np.zeros((10, 3)))
     with pytest.raises(ValueError):
         avoid_arm_collisions(robot, t, np.zeros((10, len(robot.upper_body_joints))), stride=0)
+
+
+def test_nominal_body_is_the_task_motion_and_moves_the_arms_off_a_swinging_thigh(robot, checker):
+    """nominal_body puts the soles on the task processors' sole trajectories (checked by
+    Pinocchio forward kinematics); a hand held where the standing thigh is clear but the
+    forward-swinging thigh is not is found (and abducted) only against the nominal legs."""
+    import pinocchio as pin
+
+    from ocp_dance.baseline.processors import task_trajectories
+    from ocp_dance.ocp.problem import nominal_body
+    from ocp_dance.tasks.model import Stand, Step, TaskSequence
+
+    fy = robot.foot_y
+    seq = TaskSequence("test", 200, [Stand(0.0, 0.5), Step("right", 0.5, 1.3, [0.35, -2 * fy], 0.0, 0.0),
+                                     Stand(1.3, 2.0)],
+                       {"left_sole": [0, fy, 0], "right_sole": [0, -fy, 0], "waist_height": robot.execution.h_w})
+    t = np.arange(0.0, 2.0, 1 / FS)
+    Q = nominal_body(robot, seq, t)
+    tt = task_trajectories(seq, robot.execution, t)
+    data = robot.model.createData()
+    for k in range(0, len(t), 20):
+        pin.framesForwardKinematics(robot.model, data, Q[k])
+        for i, side in enumerate(("left", "right")):
+            M = data.oMf[robot.model.getFrameId(robot.sole_frames[i])]
+            p = M.translation + M.rotation @ np.asarray(robot.sole_offsets[i])
+            np.testing.assert_allclose(p, tt.sole_pos[side][k], atol=1e-6)
+    # the right hand held in front of the right thigh: clear of the standing thigh (12 mm),
+    # in the way of the thigh swinging forward (-32 mm on the nominal)
+    u = np.tile(robot.standing_q()[robot.upper_body_q], (len(t), 1))
+    ubj = list(robot.upper_body_joints)
+    for j, val in (("arm_right_1_joint", 0.5), ("arm_right_2_joint", -0.1), ("arm_right_4_joint", -0.3)):
+        u[:, ubj.index(j)] = val
+    _, rep_std = avoid_arm_collisions(robot, t, u, checker=checker)
+    out, rep_nom = avoid_arm_collisions(robot, t, u, checker=checker, body_q=Q)
+    assert len(rep_std.sides["right"].frames_before) == 0  # the standing legs hide it
+    assert len(rep_nom.sides["right"].frames_before) > 0 and rep_nom.sides["right"].min_distance_before < 0
+    assert rep_nom.ok and rep_nom.sides["right"].max_abduction > 0
+    # independent re-check of the output against the moving legs
+    for k in range(0, len(t), 2):
+        q = Q[k].copy()
+        q[robot.upper_body_q] = out[k]
+        assert checker.distances(q).min() >= 0.01 - 1e-9, t[k]
+
+
+def test_speed_cap_leaves_no_velocity_kink():
+    """The speed cap scales half-oscillations by different factors, which meet with a velocity
+    kink (an acceleration spike at 5 ms); the avoidance smooths what the cap changed: the
+    result is within the cap and no sharper than its input."""
+    from ocp_dance.retarget.avoid import _smooth_cap
+    from ocp_dance.retarget.limits import limit_velocity
+
+    dt = 0.005
+    t = np.arange(0.0, 4.0, dt)
+    x = 1.0 + (0.3 + 0.4 * np.sin(np.pi * t / 4) ** 2) * np.sin(2 * np.pi * 1.5 * t)  # growing swings
+
+    def acc(y):
+        return np.abs(np.diff(y, 2)).max() / dt ** 2
+
+    raw, smooth = limit_velocity(x, dt, 3.0, 0.0, 2.9), _smooth_cap(x, dt, 3.0, 0.0, 2.9)
+    assert acc(raw) > 1.5 * acc(x)  # the kinks this is about
+    assert acc(smooth) <= acc(x)
+    assert np.abs(np.diff(smooth)).max() / dt <= 3.0 * (1 + 1e-9)
+
+
+def test_leg_margin_keeps_more_room_to_the_legs_only(robot, checker):
+    """leg_margin asks more clearance between an arm and a leg than ``margin`` elsewhere: the
+    hand in front of the thigh ends 4 cm from the moving legs, while the arm's standing 12 mm
+    to the torso (above ``margin``) is left as it is."""
+    from ocp_dance.ocp.problem import nominal_body
+    from ocp_dance.tasks.model import Stand, Step, TaskSequence
+
+    fy = robot.foot_y
+    seq = TaskSequence("test", 200, [Stand(0.0, 0.5), Step("right", 0.5, 1.3, [0.35, -2 * fy], 0.0, 0.0),
+                                     Stand(1.3, 2.0)],
+                       {"left_sole": [0, fy, 0], "right_sole": [0, -fy, 0], "waist_height": robot.execution.h_w})
+    t = np.arange(0.0, 2.0, 1 / FS)
+    Q = nominal_body(robot, seq, t)
+    u = np.tile(robot.standing_q()[robot.upper_body_q], (len(t), 1))
+    ubj = list(robot.upper_body_joints)
+    for j, val in (("arm_right_1_joint", 0.5), ("arm_right_2_joint", -0.1), ("arm_right_4_joint", -0.3)):
+        u[:, ubj.index(j)] = val
+    out, rep = avoid_arm_collisions(robot, t, u, leg_margin=0.04, checker=checker, body_q=Q)
+    assert rep.ok
+    geom = checker.geom
+    names = [(geom.geometryObjects[cp.first].name, geom.geometryObjects[cp.second].name) for cp in geom.collisionPairs]
+    arm = ("arm_right", "gripper_right")
+    arm_leg = np.array([(a.startswith(arm) and b.startswith("leg_")) or (b.startswith(arm) and a.startswith("leg_"))
+                        for a, b in names])
+    assert arm_leg.any()
+    for k in range(0, len(t), 2):
+        q = Q[k].copy()
+        q[robot.upper_body_q] = out[k]
+        assert checker.distances(q)[arm_leg].min() >= 0.04 - 1e-9, t[k]
+    # the left arm, far from every leg, is untouched
+    c_left = ubj.index("arm_left_2_joint")
+    assert np.array_equal(out[:, c_left], u[:, c_left])

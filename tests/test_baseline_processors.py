@@ -198,6 +198,18 @@ def test_contact_states_match_task_times():
     assert [ph.support for ph in tr.phases] == ["both", "right", "both", "left", "both"]
 
 
+def test_contact_at_a_boundary_sample_a_few_ulp_past_it():
+    """A 5 ms grid time that lands on a task boundary is often a few ulp past it
+    (0.005 * 1420 = 7.1000000000000005): the lift-off sample still has the foot on the floor."""
+    step = plain_step(t0=7.1, tf=7.5)
+    seq = seq_of([Stand(0.0, 7.1), step, Stand(7.5, 8.0)])
+    t = 0.005 * np.arange(1601)
+    i0, i1 = 1420, 1500
+    assert t[i0] > 7.1  # the rounding this test is about
+    c = task_trajectories(seq, P, t).contact[:, 0]
+    assert c[i0] and c[i1] and not c[i0 + 1] and not c[i1 - 1]
+
+
 def test_squat_waist_height():
     """Eq. 5: h_w outside the SQUAT, h_w - d1 at t1, h_w at t0 and tf."""
     seq, *_ = two_step_seq()

@@ -10,10 +10,10 @@ from ocp_dance.ocp.options import ocp_options
 
 def test_defaults_and_overrides():
     o = ocp_options(None, "p.toml")
-    assert o.dt_ocp == 0.04 and o.landing == "free" and o.codegen is True
+    assert o.dt_ocp == 0.04 and o.landing == "free" and o.codegen is True and o.warm_start == "nominal"
     o = ocp_options({"dt_ocp": 0.05, "landing": "fixed", "codegen": False, "weights": {"landing": 10.0},
-                     "margins": {"cop": 0.02}}, "p.toml")
-    assert o.dt_ocp == 0.05 and o.landing == "fixed" and not o.codegen
+                     "margins": {"cop": 0.02}, "warm_start": "baseline"}, "p.toml")
+    assert o.dt_ocp == 0.05 and o.landing == "fixed" and not o.codegen and o.warm_start == "baseline"
     assert o.weights.landing == 10.0 and o.margins.cop == 0.02 and o.margins.mu == 0.5
 
 
@@ -23,6 +23,7 @@ def test_defaults_and_overrides():
     ({"dt_ocp": True}, "ocp.dt_ocp"),
     ({"landing": "loose"}, "ocp.landing"),
     ({"codegen": "yes"}, "ocp.codegen"),
+    ({"warm_start": "previous"}, "ocp.warm_start"),
     ({"max_iter": 0}, "ocp.max_iter"),
     ({"weights": {"lnding": 1.0}}, "ocp.weights.lnding"),
     ({"margins": {"cop": -0.01}}, "ocp.margins.cop"),

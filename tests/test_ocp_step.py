@@ -9,6 +9,7 @@ dance cut into overlapping windows joins them C2 and meets every constraint.
 
 from __future__ import annotations
 
+import dataclasses
 import types
 
 import numpy as np
@@ -44,16 +45,19 @@ def one_step(robot, dx: float, yaw: float = 0.0) -> TaskSequence:
 NO_PROXIES = types.SimpleNamespace(spheres=(), pairs=np.zeros((0, 2), int))
 
 
-def interpolant_end(model, q_k, rows, v0, a0, a1, h, eps=1e-6):
-    """(q(h), dq/dt(h)) of q(s) = integrate(q_k, c2_displacement(...)) on the tangent ``rows``,
-    the velocity by central differences of Pinocchio's integrate / difference."""
+def interpolant_end(model, q_k, rows, v0, a0, a1, h, jerk, eps=1e-6, eps_a=1e-4):
+    """(q(h), dq/dt(h), d^2q/dt^2(h)) of q(s) = integrate(q_k, c2_displacement(...)) on the
+    tangent ``rows`` (the root's jerk ``jerk``), the derivatives by central differences of
+    Pinocchio's integrate / difference."""
     def q_at(s_):
         d = np.zeros(model.nv)
-        d[rows] = c2_displacement(v0, a0, a1, h, s_)
+        d[rows] = c2_displacement(v0, a0, a1, h, s_, jerk * h)
         return pin.integrate(model, q_k, d)
 
     q_h = q_at(h)
-    return q_h, 0.5 * (pin.difference(model, q_at(h - eps), q_h) + pin.difference(model, q_h, q_at(h + eps))) / eps
+    v_h = 0.5 * (pin.difference(model, q_at(h - eps), q_h) + pin.difference(model, q_h, q_at(h + eps))) / eps
+    a_h = (pin.difference(model, q_h, q_at(h + eps_a)) + pin.difference(model, q_h, q_at(h - eps_a))) / eps_a ** 2
+    return q_h, v_h, a_h
 
 
 def waving_arms(robot, t_end: float = 2.0):
@@ -115,10 +119,11 @@ def test_one_step_solves_and_rechecks(step_result):
     model = r.nlp.twin.model
     fr = r.nlp.tv_free
     for k, h in enumerate(r.nlp.h):
-        d = np.zeros(model.nv)
-        d[fr] = c2_displacement(r.v[k, fr], r.a[k, fr], r.a[k + 1, fr], h, h)
-        pred = pin.integrate(model, r.q_reduced[k], d)
+        pred, v_end, a_end = interpolant_end(model, r.q_reduced[k], fr, r.v[k, fr], r.a[k, fr], r.a[k + 1, fr], h,
+                                             r.jerk[k])
         assert np.abs(pin.difference(model, r.q_reduced[k + 1], pred)[fr]).max() < 1e-6
+        assert np.abs(r.v[k + 1, fr] - v_end[fr]).max() < 1e-5
+        assert np.abs(r.a[k + 1, fr] - a_end[fr]).max() < 1e-3  # C2 on the manifold
     # the landing pose is a variable: without an obstacle it stays at the dancer's
     k_land = max(r.problem.landing_knots)
     assert np.abs(r.stance[k_land, 0] - r.problem.refs.stance[k_land, 0]).max() < 5e-3
@@ -155,7 +160,9 @@ def test_unreachable_landing_fails_with_group_named(talos):
 
 def test_structured_derivatives_match_casadi_autodiff(talos):
     """The assembled exact Jacobian / Lagrangian Hessian equal CasADi's own (expanded SX
-    AD of the whole NLP) at a random point, on a window containing lift-off and landing."""
+    AD of the whole NLP) at a random point, on a window containing lift-off and landing. The
+    Hessian leaves out, by design, the curvature of the zmp_midpoint rows: with their
+    multipliers zero it is exact, with them nonzero it differs."""
     import casadi as ca
 
     p = make_problem(talos, one_step(talos, 0.25), window=(0.5, 1.3), dt_ocp=0.04)
@@ -166,9 +173,14 @@ def test_structured_derivatives_match_casadi_autodiff(talos):
     x = nlp.x0 + 0.05 * rng.standard_normal(nlp.x0.shape)
     lam_f = 0.7
     lam_g = rng.standard_normal(nlp.g.numel())
+    mid = nlp.g_groups["zmp_midpoint"]
+    assert mid.stop > mid.start
+    H_with = ca.DM(ref.get_function("nlp_hess_l")(x, [], lam_f, lam_g)).full()
+    lam_g[mid] = 0.0
     H_ref = ca.DM(ref.get_function("nlp_hess_l")(x, [], lam_f, lam_g)).full()
     H = ca.DM(nlp.functions["hess_lag"](x, [], lam_f, lam_g)).full()
     assert np.abs(np.triu(H) - np.triu(H_ref)).max() <= 1e-9 * max(1.0, np.abs(H_ref).max())
+    assert np.abs(np.triu(H_with) - np.triu(H_ref)).max() > 1e-6 * max(1.0, np.abs(H_ref).max())
     g_ref, J_ref = ref.get_function("nlp_jac_g")(x, [])
     g, J = nlp.functions["jac_g"](x, [])
     f_ref, gf_ref = ref.get_function("nlp_grad_f")(x, [])
@@ -229,9 +241,11 @@ def test_windows_join_c2_and_meet_every_constraint(talos):
     fr = r.nlp.tv_free
     for k in range(len(r.t) - 1):
         h = r.t[k + 1] - r.t[k]
-        pred, v_end = interpolant_end(model, r.q_reduced[k], fr, r.v[k, fr], r.a[k, fr], r.a[k + 1, fr], h)
+        pred, v_end, a_end = interpolant_end(model, r.q_reduced[k], fr, r.v[k, fr], r.a[k, fr], r.a[k + 1, fr], h,
+                                             r.jerk[k])
         assert np.abs(pin.difference(model, r.q_reduced[k + 1], pred)[fr]).max() < 1e-6
         assert np.abs(r.v[k + 1, fr] - v_end[fr]).max() < 1e-5  # C1 across knots and junctions
+        assert np.abs(r.a[k + 1, fr] - a_end[fr]).max() < 1e-3  # C2
     ev = evaluate(to_motion(r), seq, talos, collision_stride=10).metrics
     assert ev["zmp_margin_min_m"] >= 0.01
     assert ev["support_slip_max_m"] < 1e-3
@@ -284,11 +298,12 @@ def test_support_acceleration_is_the_baumgarte_of_the_sole_error(talos):
         np.testing.assert_allclose(np.asarray(out[f"sole_acc_{tag}"]).ravel(), ref, atol=2e-5 * (1 + np.abs(ref).max()))
 
 
-def test_interval_velocity_gap_is_the_interpolants_true_end_velocity(step_problem):
-    """The integration group's velocity rows vanish exactly when v_k+1 is the velocity of the
-    interpolant q(s) = integrate(q_k, d(s)) at s = h, by central differences of Pinocchio's
-    integrate/difference (for the free-flyer the local twist, not d'(h), which on SE(3) would
-    leave a velocity kink at every knot while the waist turns)."""
+def test_interval_gaps_are_the_interpolants_true_end_velocity_and_acceleration(step_problem):
+    """The integration group's velocity and root-acceleration rows vanish exactly when v_k+1
+    and a_k+1 are the velocity and acceleration of the interpolant q(s) = integrate(q_k, d(s))
+    at s = h, by central differences of Pinocchio's integrate/difference (for the free-flyer
+    the local twist and its rate, not d'(h), d''(h), which on SE(3) would leave a velocity kink
+    and an acceleration jump at every knot while the waist turns)."""
     P = step_problem
     nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)
     model = nlp.twin.model
@@ -298,21 +313,113 @@ def test_interval_velocity_gap_is_the_interpolants_true_end_velocity(step_proble
     k, h = 10, float(nlp.h[10])
     Z = nlp.x0.reshape(P.n_knots, -1)
     z0, z1 = Z[k].copy(), Z[k + 1].copy()
-    sl_dq, sl_v, sl_a = (nlp.x_blocks[n][0] for n in ("dq", "v", "a"))
+    sl_dq, sl_v, sl_a, sl_j = (nlp.x_blocks[n][0] for n in ("dq", "v", "a", "j"))
     z0[sl_v] = rng.standard_normal(nvf)
     z0[sl_v][3:6] *= 3.0  # a fast waist turn
     z0[sl_a] = 5 * rng.standard_normal(nvf)
     z1[sl_a] = 5 * rng.standard_normal(nvf)
+    z0[sl_j] = 2 * rng.standard_normal(6)
 
     d0 = np.zeros(model.nv)
     d0[fr] = z0[sl_dq]
     qa = pin.integrate(model, nlp.q_nom[:, k], d0)
-    q_h, v_end = interpolant_end(model, qa, fr, z0[sl_v], z0[sl_a], z1[sl_a], h)
+    q_h, v_end, a_end = interpolant_end(model, qa, fr, z0[sl_v], z0[sl_a], z1[sl_a], h, z0[sl_j] / h)
     z1[sl_dq] = pin.difference(model, nlp.q_nom[:, k + 1], q_h)[fr]
     z1[sl_v] = v_end[fr]
-    gap = np.asarray(nlp.functions["interval"](z0, z1, nlp.q_nom[:, k], nlp.q_nom[:, k + 1], h)).ravel()
-    np.testing.assert_allclose(gap[:nvf], 0.0, atol=1e-9)         # configuration rows
-    np.testing.assert_allclose(gap[nvf:2 * nvf], 0.0, atol=1e-6)  # velocity rows
-    # the naive d'(h) differs on the free-flyer by far more than that
+    naive_a = z0[sl_a][:6] + z0[sl_j]  # d''(h) of the root
+    z1[sl_a][:6] = a_end[fr][:6]
+    gap = np.asarray(nlp.functions["interval"](z0, z1, nlp.q_nom[:, k], nlp.q_nom[:, k + 1], h, nlp.par_int[:, k])).ravel()
+    np.testing.assert_allclose(gap[:nvf], 0.0, atol=1e-9)                       # configuration rows
+    np.testing.assert_allclose(gap[nvf:2 * nvf], 0.0, atol=1e-6)                # velocity rows
+    np.testing.assert_allclose(gap[2 * nvf:2 * nvf + 6], 0.0, atol=1e-4)        # root acceleration rows
+    np.testing.assert_allclose(a_end[fr][6:], z1[sl_a][6:], atol=1e-4)          # joints: d''(h) = a_k+1
+    # the naive d'(h), d''(h) differ on the free-flyer by far more than that
     naive = z0[sl_v] + h * (z0[sl_a] + z1[sl_a]) / 2
     assert np.abs(naive[:6] - v_end[fr][:6]).max() > 1e-3
+    assert np.abs(naive_a - a_end[fr][:6]).max() > 1e-2
+
+
+def test_midpoint_zmp_rows_are_the_interpolants_zmp(step_problem):
+    """The interval's ``zmp_midpoint`` rows are f_z (c - |R^T (zmp - sole centre)|) of the ZMP
+    of the interpolant's state at s = h/2 (free joints: integrate(q_k, d(h/2)); driven joints:
+    the upper-body spline's), checked against numeric Pinocchio inverse dynamics with the
+    velocity and acceleration from central differences of the interpolant."""
+    from ocp_dance.contact import contact_wrench
+    from ocp_dance.ocp.problem import upper_body_spline
+    from ocp_dance.zmp import zmp_from_accelerations
+
+    P = step_problem
+    nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)
+    model = nlp.twin.model
+    data = model.createData()
+    fr = nlp.tv_free
+    nvf = len(fr)
+    rng = np.random.default_rng(3)
+    k, h = 20, float(nlp.h[20])
+    Z = nlp.x0.reshape(P.n_knots, -1)
+    z0, z1 = Z[k].copy(), Z[k + 1].copy()
+    sl_dq, sl_v, sl_a, sl_j, sl_s = (nlp.x_blocks[n][0] for n in ("dq", "v", "a", "j", "s"))
+    z0[sl_dq] = 0.05 * rng.standard_normal(nvf)
+    z0[sl_v] = 0.5 * rng.standard_normal(nvf)
+    z0[sl_a] = 3 * rng.standard_normal(nvf)
+    z1[sl_a] = 3 * rng.standard_normal(nvf)
+    z0[sl_j] = rng.standard_normal(6)
+    z0[sl_s] += 0.02 * rng.standard_normal(6)
+    z0[sl_s][2] += 2.5  # a stance yaw beyond 90 degrees
+    gap = np.asarray(nlp.functions["interval"](z0, z1, nlp.q_nom[:, k], nlp.q_nom[:, k + 1], h,
+                                               nlp.par_int[:, k])).ravel()
+    rows = gap[-8:].reshape(2, 4)
+
+    spl = upper_body_spline(P.upper)
+    cols = [list(P.robot.upper_body_joints).index(j) for j in P.driven_joints]
+    drv_q = [model.idx_qs[model.getJointId(j)] for j in P.driven_joints]
+    d0 = np.zeros(model.nv)
+    d0[fr] = z0[sl_dq]
+    qa = pin.integrate(model, nlp.q_nom[:, k], d0)
+
+    def q_at(s_):
+        d = np.zeros(model.nv)
+        d[fr] = c2_displacement(z0[sl_v], z0[sl_a], z1[sl_a], h, s_, z0[sl_j])
+        q = pin.integrate(model, qa, d)
+        q[drv_q] = spl(P.knots[k] + s_)[cols]
+        return q
+
+    e = 1e-4
+    qm, qp, qn = q_at(h / 2), q_at(h / 2 + e), q_at(h / 2 - e)
+    vm = pin.difference(model, qn, qp) / (2 * e)
+    am = (pin.difference(model, qm, qp) + pin.difference(model, qm, qn)) / e ** 2
+    zmp = zmp_from_accelerations(model, qm, vm, am, data)
+    f_world, _ = contact_wrench(model, data, qm, vm, am)
+    mg = nlp.twin.mass * 9.81
+    L, W = P.robot.sole_size
+    cx, cy = L / 2 - P.margins.cop, W / 2 - P.margins.cop
+    for i in range(2):
+        s = z0[sl_s][3 * i:3 * i + 3]
+        c_, s_ = np.cos(s[2]), np.sin(s[2])
+        local = np.array([[c_, s_], [-s_, c_]]) @ (zmp - s[:2])
+        r = rows[i]
+        fz_rows = (r[0] + r[1]) / (2 * cx)
+        np.testing.assert_allclose(fz_rows * mg, f_world[2], rtol=1e-6)  # the vertical contact force
+        np.testing.assert_allclose((r[2] + r[3]) / (2 * cy), fz_rows, rtol=1e-9)
+        np.testing.assert_allclose([(r[1] - r[0]) / 2 / fz_rows, (r[3] - r[2]) / 2 / fz_rows], local, atol=2e-6)
+
+
+def test_guess_from_a_motion_recovers_its_knot_states(step_result):
+    """guess_from_motion (the baseline warm start) read on the OCP's own dense Motion gives
+    back the solution's knot offsets, velocities and accelerations (central differences of
+    the 5 ms samples), and refuses a Motion that does not cover the window."""
+    from ocp_dance.ocp.windows import guess_from_motion
+
+    r = step_result
+    nlp = r.nlp
+    m = to_motion(r)
+    x = guess_from_motion(nlp, m)
+    K = r.problem.n_knots
+    # knots fall between the 5 ms samples; the 5 ms differences smooth the jerk steps at knots
+    for name, tol in (("dq", 1e-4), ("v", 5e-3), ("a", 0.06 * np.abs(nlp.block(r.x, "a")).max())):
+        got, want = nlp.block(x, name), nlp.block(r.x, name)
+        inner = slice(1, K - 1)  # the ends are clamped to the Motion's span
+        np.testing.assert_allclose(got[:, inner], want[:, inner], atol=tol, err_msg=name)
+    short = dataclasses.replace(m, t=m.t[:100], q=m.q[:100], contact=m.contact[:100], zmp_ref=m.zmp_ref[:100])
+    with pytest.raises(ValueError, match="does not cover|not the window"):
+        guess_from_motion(nlp, short)

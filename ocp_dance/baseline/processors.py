@@ -46,6 +46,8 @@ from ..interp import fn
 from ..tasks.model import FEET, Stand, Step, TaskSequence
 
 _N_SEARCH = 2001  # samples of the crossing searches on (t1, tf)
+#: [s] tolerance of the task boundaries in the contact state (grid times are a few ulp off)
+CONTACT_EPS = 1e-9
 
 
 def wrap(a):
@@ -357,7 +359,10 @@ def task_trajectories(seq: TaskSequence, params, t: np.ndarray) -> TaskTrajector
         rpy[sw][m] = np.column_stack([r[:, 0], r[:, 1], r[:, 2] + S[2]])
         pos[sw][after] = [land[0], land[1], 0.0]
         rpy[sw][after] = [0.0, 0.0, land[2]]
-        contact[(t > st.t0) & (t < st.tf), k_sw] = False
+        # strictly inside, up to rounding: a grid time t0 + i dt that lands on a task boundary
+        # is often a few ulp past it (0.005 * 1420 = 7.1000000000000005), which read a foot
+        # still on the floor at its lift-off sample as swinging
+        contact[(t > st.t0 + CONTACT_EPS) & (t < st.tf - CONTACT_EPS), k_sw] = False
         # waist yaw: f_2 to psi_f + yaw_s; waist xy: eq. 10 (feet midpoint at t0 -> at tf)
         i0 = np.searchsorted(t, st.t0, side="left")
         psi0 = waist_yaw[i0] if i0 < n else waist_yaw[-1]

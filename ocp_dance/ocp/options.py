@@ -9,6 +9,8 @@
     landing = "free"     # "free": landing poses optimised (cost to the dancer's); "fixed"
     codegen = true       # compile the derivative functions to C (cached; ~5x faster)
     max_iter = 300       # IPOPT iterations per window
+    warm_start = "nominal"  # initial guess: "nominal" (leg IK of the task motion) or "baseline"
+                            # (the baseline's motion, generated first)
     [ocp.weights]        # any field of ocp_dance.ocp.problem.Weights (units there)
     [ocp.margins]        # any field of ocp_dance.ocp.problem.Margins (units there)
 """
@@ -34,9 +36,13 @@ class OcpOptions:
     landing: str = "free"
     codegen: bool = True
     max_iter: int = 300
+    warm_start: str = "nominal"
     weights: Weights = field(default_factory=Weights)
     margins: Margins = field(default_factory=Margins)
 
+
+#: initial guesses of the OCP.
+WARM_STARTS = ("nominal", "baseline")
 
 _RANGES = {"dt_ocp": (0.005, 0.1), "window_s": (1.0, 1e4), "overlap_s": (0.0, 100.0)}
 
@@ -71,6 +77,10 @@ def ocp_options(table: dict | None, source) -> OcpOptions:
         if not isinstance(t["codegen"], bool):
             raise ProblemDefinitionError(source, "ocp.codegen", f"true or false, got {t['codegen']!r}")
         kw["codegen"] = t["codegen"]
+    if "warm_start" in t:
+        if t["warm_start"] not in WARM_STARTS:
+            raise ProblemDefinitionError(source, "ocp.warm_start", f"one of {', '.join(WARM_STARTS)}, got {t['warm_start']!r}")
+        kw["warm_start"] = t["warm_start"]
     if "max_iter" in t:
         v = t["max_iter"]
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:

@@ -92,6 +92,9 @@ class Margins:
         yaw_friction: [-] fraction of the torsional friction limit ``mu f_z r_eq`` the yaw
             moment of each loaded foot may use (the evaluator's ``yaw_friction_ratio_max`` is
             checked on the dense output, between the knots too).
+        velocity: [-] fraction of each joint's URDF velocity limit kept free at the knots: the
+            interpolant's velocity peaks between them (by 1.2 % over a knot-level bound on the
+            hip of a fast mct_dance swing).
     """
 
     cop: float = 0.025
@@ -101,6 +104,7 @@ class Margins:
     mid_clearance: float = 0.02
     mu: float = 0.5
     yaw_friction: float = 0.85
+    velocity: float = 0.03
 
 
 @dataclass(frozen=True)
@@ -269,10 +273,6 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
     Raises:
         ProblemError: empty window, unknown solver or landing mode, a wrong ``upper`` shape.
     """
-    import pinocchio as pin
-
-    from ..robots.leg_ik import solve_legs_trajectory
-
     if solver not in SOLVERS:
         raise ProblemError(f"solver {solver!r} not supported; available: {', '.join(SOLVERS)}")
     if landing not in LANDING_MODES:
@@ -325,17 +325,7 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
             cols = [list(robot.upper_body_joints).index(j) for j in driven]
         driven_out = [robot.upper_body_joints[j] for j in cols]
         qk, dv, da = spl(knots), spl(knots, 1)[:, cols], spl(knots, 2)[:, cols]
-    # nominal base: the standing root offset (relative to the feet midpoint) rotated by the
-    # waist yaw, at the reference height
-    off = stand[:2]  # standing root xy relative to the standing soles' midpoint (the origin)
-    bases, feet = [], []
-    for k in range(K):
-        y = tt.waist_yaw[k]
-        c, s = math.cos(y), math.sin(y)
-        xy = tt.waist_xy[k] + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
-        bases.append(pin.SE3(_rpy_to_rot([0.0, 0.0, y]), np.array([xy[0], xy[1], tt.waist_z[k]])))
-        feet.append({side: pin.SE3(sole_rot[i, k], sole_pos[i, k]) for i, side in enumerate(FEET)})
-    Q, infos = solve_legs_trajectory(robot, q_std.copy(), bases, feet)
+    Q, infos = _leg_nominal(robot, tt, sole_pos, sole_rot, q_std.copy())
     if upper is not None:
         Q[:, ubq] = qk
         Q[:, robot.torso_yaw_q] = qk[:, list(robot.upper_body_joints).index(robot.torso_yaw_joint)]
@@ -346,6 +336,42 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
                         tuple(driven_out), None if upper is None else (np.asarray(upper[0], float), np.asarray(upper[1], float)),
                         landing, initial, weights or Weights(), margins or Margins(), rest_start, rest_end, solver,
                         dict(solver_options or {}))
+
+
+def _leg_nominal(robot, tt, sole_pos: np.ndarray, sole_rot: np.ndarray, q0: np.ndarray):
+    """Leg IK of the task processors' trajectories ``tt`` (at its N times): the base at the
+    standing root offset (relative to the feet midpoint) rotated by the waist yaw, at the
+    reference height; the soles at ``sole_pos`` (2, N, 3), ``sole_rot`` (2, N, 3, 3).
+    Returns ``(Q (N, nq), infos)`` of :func:`~ocp_dance.robots.leg_ik.solve_legs_trajectory`."""
+    import pinocchio as pin
+
+    from ..robots.leg_ik import solve_legs_trajectory
+
+    off = robot.standing_q()[:2]  # standing root xy relative to the standing soles' midpoint (the origin)
+    bases, feet = [], []
+    for k in range(sole_pos.shape[1]):
+        y = tt.waist_yaw[k]
+        c, s = math.cos(y), math.sin(y)
+        xy = tt.waist_xy[k] + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
+        bases.append(pin.SE3(_rpy_to_rot([0.0, 0.0, y]), np.array([xy[0], xy[1], tt.waist_z[k]])))
+        feet.append({side: pin.SE3(sole_rot[i, k], sole_pos[i, k]) for i, side in enumerate(FEET)})
+    return solve_legs_trajectory(robot, q0, bases, feet)
+
+
+def nominal_body(robot, tasks: TaskSequence, t: np.ndarray, upper_q: np.ndarray | None = None) -> np.ndarray:
+    """(N, nq) configurations of the task sequence's nominal motion at the times ``t`` (N,):
+    base and legs from the task processors' waist and sole trajectories by leg IK (the
+    OCP's nominal), the upper body at ``upper_q`` (N, n_ub) in ``robot.upper_body_joints``
+    order (None: standing). Used to check the arms against the moving legs."""
+    t = np.asarray(t, float)
+    tt = task_trajectories(tasks, robot.execution, t)
+    sole_pos = np.array([tt.sole_pos[s] for s in FEET])
+    sole_rot = np.array([[_rpy_to_rot(tt.sole_rpy[s][k]) for k in range(len(t))] for s in FEET])
+    q0 = np.tile(robot.standing_q(), (len(t), 1))
+    if upper_q is not None:
+        q0[:, np.asarray(robot.upper_body_q, int)] = upper_q
+    Q, _ = _leg_nominal(robot, tt, sole_pos, sole_rot, q0)
+    return Q
 
 
 def task_boundaries(tasks: TaskSequence) -> list[float]:

@@ -29,11 +29,18 @@ __all__ = ["NoSolutionFound", "SolveResult", "solve", "to_motion"]
 #: Default IPOPT options (exact Hessian, MUMPS). The "acceptable" stop (10 iterations in a
 #: row with optimality error <= 1e-4 and constraint violation <= 1e-8) cuts IPOPT's long end
 #: game of tiny steps on the cost; success is decided by the re-checked violations anyway.
-IPOPT_DEFAULTS = {"linear_solver": "mumps", "hessian_approximation": "exact", "tol": 1e-6,
+#: IPOPT options. MUMPS without its scalings (the MC64 permuting scaling and the automatic
+#: row/column scaling): on the default dance's 9 s excerpt (226 knots) the linear solves took
+#: 26 s of a 46-s, 56-iteration solve with them and 4 s of a 12.7-s, 29-iteration solve
+#: without them (same run; METIS, AMD or QAMD orderings changed that by under 10 %). An
+#: optimality tolerance of 1e-5 (the constraints keep 1e-8) saves the last barrier phase:
+#: 35 -> 29 iterations on that excerpt with its collision pairs.
+IPOPT_DEFAULTS = {"linear_solver": "mumps", "hessian_approximation": "exact", "tol": 1e-5,
                   "constr_viol_tol": 1e-8, "acceptable_iter": 10, "acceptable_tol": 1e-4,
                   "acceptable_constr_viol_tol": 1e-8, "acceptable_dual_inf_tol": 1e-2,
                   "acceptable_compl_inf_tol": 1e-6, "max_iter": 300, "print_level": 0,
-                  "mu_strategy": "monotone", "bound_relax_factor": 0.0}
+                  "mu_strategy": "monotone", "bound_relax_factor": 0.0,
+                  "mumps_permuting_scaling": 0, "mumps_scaling": 0}
 
 
 #: IPOPT options of a collision round's re-solve: start from the previous solution and its
@@ -69,7 +76,8 @@ class SolveResult:
         t: (K,) [s] knots; q (K, nq) full configurations; q_reduced (K, nq_t) twin
             configurations; v, a (K, nv_t) twin tangent velocity / acceleration (driven rows
             from the spline); forces (K, 2, 4, 3) [N] corner forces (world axes);
-            stance (K, 2, 3) [m, m, rad] solved stance poses.
+            stance (K, 2, 3) [m, m, rad] solved stance poses; jerk (K, 6) [m/s^3, rad/s^3] the
+            root's jerk on the interval from each knot (:func:`~ocp_dance.ocp.transcription.c2_displacement`).
         x: (n_x,) the returned iterate (the solver's last iterate on failure).
         best_x, best_violation: the iterate of smallest constraint violation met during the
             solve and that violation (max over g and bounds).
@@ -97,6 +105,7 @@ class SolveResult:
     forces: np.ndarray
     stance: np.ndarray
     x: np.ndarray
+    jerk: np.ndarray | None = None
     best_x: np.ndarray | None = None
     best_violation: float = float("inf")
     tol_check: float = 1e-6
@@ -168,29 +177,33 @@ def check_violations(nlp: Nlp, xval: np.ndarray) -> dict[str, float]:
     return out
 
 
-def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, F: np.ndarray,
+def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, jerk: np.ndarray, F: np.ndarray,
                       stance: np.ndarray) -> dict[str, float]:
     """Integration gaps and centroidal dynamics residual re-computed with numeric Pinocchio
     on the twin's model (free + driven joints; tangent v, a (K, nv_t) with the driven rows):
-    max |difference(q_k+1, integrate(q_k, d(h)))| and max |v_k+1 - dq/dt(h)| over the free rows
-    [m, rad, m/s, rad/s] (dq/dt(h): the interpolant's velocity at the interval's end by
-    central differences of Pinocchio's integrate / difference) and
+    max |difference(q_k+1, integrate(q_k, d(h)))|, max |v_k+1 - dq/dt(h)| and
+    max |a_k+1 - d^2q/dt^2(h)| over the free rows [m, rad, m/s, rad/s, m/s^2, rad/s^2]
+    (dq/dt(h), d^2q/dt^2(h): the interpolant's velocity and acceleration at the interval's end
+    by central differences of Pinocchio's integrate / difference) and
     max |sum f - (dh_lin + m g)|, |sum (p - c) x f - dh_ang| divided by m g [-, m]."""
     model = nlp.twin.model
     data = model.createData()
     fr = nlp.tv_free
     gap = 0.0
-    eps = 1e-6
+    eps, eps_a = 1e-6, 2e-4
+    agap = 0.0
     for k, hk in enumerate(nlp.h):
         def q_at(s_):
             d = np.zeros(model.nv)
-            d[fr] = c2_displacement(v[k, fr], a[k, fr], a[k + 1, fr], hk, s_)
+            d[fr] = c2_displacement(v[k, fr], a[k, fr], a[k + 1, fr], hk, s_, jerk[k] * hk)
             return pin.integrate(model, qr[k], d)
 
         pred, before, after = q_at(hk), q_at(hk - eps), q_at(hk + eps)
         gap = max(gap, float(np.max(np.abs(pin.difference(model, qr[k + 1], pred)[fr]))))
         v_end = 0.5 * (pin.difference(model, before, pred) + pin.difference(model, pred, after)) / eps
         gap = max(gap, float(np.max(np.abs(v[k + 1, fr] - v_end[fr]))))
+        a_end = (pin.difference(model, pred, q_at(hk + eps_a)) + pin.difference(model, pred, q_at(hk - eps_a))) / eps_a ** 2
+        agap = max(agap, float(np.max(np.abs(a[k + 1, fr] - a_end[fr]))))
     mg = nlp.twin.mass * GRAVITY
     dyn = 0.0
     for k in range(len(qr)):
@@ -207,7 +220,7 @@ def _pinocchio_checks(nlp: Nlp, qr: np.ndarray, v: np.ndarray, a: np.ndarray, F:
         r_lin = ftot - (dh.linear + np.array([0, 0, mg]))
         r_ang = mom - dh.angular
         dyn = max(dyn, float(np.max(np.abs(np.concatenate([r_lin, r_ang])))) / mg)
-    return {"pinocchio_integration_gap": gap, "pinocchio_dynamics": dyn}
+    return {"pinocchio_integration_gap": gap, "pinocchio_acceleration_gap": agap, "pinocchio_dynamics": dyn}
 
 
 def corner_points(nlp: Nlp, stance: np.ndarray) -> np.ndarray:
@@ -333,6 +346,7 @@ def _result(nlp: Nlp, xval: np.ndarray, sol, st, tol_check: float) -> SolveResul
     lam = nlp.block(xval, "f").T.reshape(K, 2, 4, 4)
     fsc = np.einsum("ce,kije->kijc", pyramid_rays(P.margins.mu), lam)
     stance = nlp.block(xval, "s").T.reshape(K, 2, 3)
+    jerk = nlp.block(xval, "j").T / np.append(nlp.h, 1.0)[:, None]  # (last knot: zero)
     mg = nlp.twin.mass * GRAVITY
     F = fsc * mg
     qr = np.zeros((K, nlp.twin.nq))
@@ -340,7 +354,7 @@ def _result(nlp: Nlp, xval: np.ndarray, sol, st, tol_check: float) -> SolveResul
         d = np.zeros(nv_t)
         d[nlp.tv_free] = dq[:, k]
         qr[k] = pin.integrate(nlp.twin.model, nlp.q_nom[:, k], d)
-    viol.update(_pinocchio_checks(nlp, qr, v, a, F, stance))
+    viol.update(_pinocchio_checks(nlp, qr, v, a, jerk, F, stance))
     qfull = np.tile(P.q_upper_ref, (K, 1))
     qfull[:, nlp.q_idx] = qr
     if nlp.proxies is not None and len(nlp.proxies.pairs):
@@ -353,7 +367,8 @@ def _result(nlp: Nlp, xval: np.ndarray, sol, st, tol_check: float) -> SolveResul
     solver_ok = bool(st.get("success", False))
     return SolveResult(P, nlp, solver_ok and not violated, solver_ok, str(st.get("return_status")),
                        int(st.get("iter_count", -1)), nlp.build_time, 0.0, viol, violated,
-                       float(sol["f"]), terms, P.knots.copy(), qfull, qr, v, a, F, stance, xval, tol_check=tol_check)
+                       float(sol["f"]), terms, P.knots.copy(), qfull, qr, v, a, F, stance, xval, jerk=jerk,
+                       tol_check=tol_check)
 
 
 def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False) -> Motion:
@@ -386,7 +401,7 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
         hk = knots[k + 1] - knots[k]
         s = min(max(tt - knots[k], 0.0), hk)
         d = np.zeros(model.nv)
-        d[fr] = c2_displacement(result.v[k, fr], result.a[k, fr], result.a[k + 1, fr], hk, s)
+        d[fr] = c2_displacement(result.v[k, fr], result.a[k, fr], result.a[k + 1, fr], hk, s, result.jerk[k] * hk)
         Q[i, nlp.q_idx] = pin.integrate(model, result.q_reduced[k], d)
     if P.upper is not None and len(P.driven_joints):
         spl = upper_body_spline(P.upper)

@@ -25,16 +25,23 @@ Decision variables (named blocks of rows of ``Z`` (n_z, K), ``x = vec(Z)`` knot-
   variable with the ``landing`` costs to the dancer's (with ``problem.landing == "fixed"`` it is
   bounded to the dancer's): this is the paper's landing-position refinement, inside the NLP.
 
-Interpolant (group ``integration``), C2 in time: on [t_k, t_k+1] with h = t_k+1 - t_k the
-tangent acceleration is linear from a_k to a_k+1, so with ``d(s) = v_k s + a_k s^2/2 +
-(a_k+1 - a_k) s^3/(6 h)``::
+* ``j`` (6, K) [m/s^2, rad/s^2]: the root's acceleration increment ``h jerk`` on the interval
+  that starts at the knot (scaled like ``a``).
 
-    q(t_k + s) = integrate(q_k, d(s)),   q_k+1 = q(t_k + h),   v_k+1 = v_k + h (a_k + a_k+1)/2
+Interpolant (group ``integration``), C2 in time on the manifold: on [t_k, t_k+1] with
+h = t_k+1 - t_k, ``d(s) = v_k s + a_k s^2/2 + j_k s^3/6`` (:func:`c2_displacement`), with
+``j_k = (a_k+1 - a_k) / h`` on the 1-dof joints (their acceleration is linear) and
+``j_k = (block j) / h`` on the free-flyer::
 
-(compared by a 19-dim error: position, vec(conj(quat) quat'), joints). Accelerations, hence
-the momentum rate and the ZMP, are continuous, so the dynamics enforced at the knots hold
-between them up to the interpolant's curvature; :func:`ocp_dance.ocp.solve.to_motion` samples
-this same interpolant and the evaluator re-checks the dense output.
+    q(t_k + s) = integrate(q_k, d(s)),   q_k+1 = q(t_k + h),
+    v_k+1 = dq/dt(t_k + h),   a_k+1 = d^2q/dt^2(t_k + h)
+
+(q compared by a 19-dim error: position, vec(conj(quat) quat'), joints; on the free-flyer
+dq/dt is the local twist of the interpolant and d^2q/dt^2 its time derivative, which are not
+d'(h), d''(h) on SE(3); on the joints they are). Accelerations, hence the momentum rate and
+the ZMP, are continuous, so the dynamics enforced at the knots hold between them up to the
+interpolant's curvature; :func:`ocp_dance.ocp.solve.to_motion` samples this same interpolant
+and the evaluator re-checks the dense output.
 
 Dynamics (group ``centroidal_dynamics``) at every knot with the twin's
 ``com_h_hdot_fn(q_k, v_k, a_k)``. A knot's forces may load only the feet in contact on both
@@ -73,8 +80,10 @@ BAUMGARTE_W = 10.0
 
 #: Constraint groups and what they mean (units of their residuals).
 GROUPS = {
-    "integration": "C2 manifold integration gaps of q [m, rad] and v [m/s, rad/s]",
+    "integration": "C2 manifold integration gaps of q [m, rad], v [m/s, rad/s] and the root's a [m/s^2, rad/s^2]",
     "stance_hold": "stance pose s held from knot to knot except across a lift-off [m, rad]",
+    "zmp_midpoint": "ZMP of the interpolant at each single-support interval's midpoint inside the support sole "
+                    "shrunk by margins.cop: f_z (c_x, c_y) - |R^T f_z (zmp - sole centre)| >= 0 [m g m]",
     "centroidal_dynamics": "sum of corner forces and their moments about the CoM minus the momentum rate [in m g, m g m]",
     "support_pose": "support soles at their stance pose s at the first knot of a contact [m, rad]",
     "support_velocity": "support soles at rest at the first knot of a contact [m/s, rad/s]",
@@ -90,10 +99,11 @@ GROUPS = {
     "no_contact_force": "zero force on a swinging foot (bounds) [m g]",
     "joint_position_limits": "URDF position limits (bounds) [rad]",
     "knee_margin": "knee flexion >= theta_s + margins.joint (bounds; the margin covers the interpolant between knots) [rad]",
-    "joint_velocity_limits": "URDF velocity limits (bounds) [rad/s]",
+    "joint_velocity_limits": "URDF velocity limits times 1 - margins.velocity (bounds) [rad/s]",
     "initial_stance": "first knot's stance poses at the plan's (bounds) [m, rad]",
     "landing_fixed": "landing poses at the dancer's when problem.landing == 'fixed' (bounds) [m, rad]",
     "initial_state": "first knot's q, v, a at the previous window's (bounds)",
+    "last_jerk": "root acceleration increment (block j) of the last knot, which no interval uses, at zero (bounds)",
     "rest_start": "zero velocity and acceleration at the first knot (bounds: a C2 start from a held pose)",
     "rest_end": "zero root and torso velocity and acceleration at the last knot (bounds: a C2 stop into a held pose; the held soles stop the legs)",
 }
@@ -131,7 +141,9 @@ class Nlp:
             coll_pairs: (knot, pair) indices constrained by ``self_collision``.
         functions: per-knot ``knot`` (z, par) and per-interval ``interval`` SX functions, and
             the assembled ``hess_lag`` / ``jac_g`` (casadi.nlpsol signatures).
-        par: (n_par, K) the per-knot parameters of ``functions["knot"]``.
+        par: (n_par, K) the per-knot parameters of ``functions["knot"]``; par_int
+            (3 n_driven, K-1) the per-interval ones of ``functions["interval"]`` (the driven
+            joints' q, v, a at the midpoints).
         build_time: [s].
     """
 
@@ -166,6 +178,7 @@ class Nlp:
     codegen: bool = False
     functions: dict = field(default_factory=dict)
     par: np.ndarray | None = None
+    par_int: np.ndarray | None = None
 
     def block(self, xval: np.ndarray, name: str) -> np.ndarray:
         """(rows, K) values of the named block in a numeric x (n_x,) (x is knot-major)."""
@@ -208,10 +221,20 @@ def pyramid_rays(mu: float) -> np.ndarray:
     return np.array([[m, m, -m, -m], [m, -m, m, -m], [1.0, 1.0, 1.0, 1.0]])
 
 
-def c2_displacement(v0, a0, a1, h, s):
-    """Tangent displacement ``v0 s + a0 s^2/2 + (a1 - a0) s^3 / (6 h)`` of the C2 interpolant
-    after s in [0, h] (numpy or CasADi)."""
-    return v0 * s + a0 * (s ** 2 / 2) + (a1 - a0) * (s ** 3 / (6 * h))
+def c2_displacement(v0, a0, a1, h, s, root_da=None):
+    """Tangent displacement ``v0 s + a0 s^2/2 + j s^3 / 6`` of the C2 interpolant after s in
+    [0, h] (numpy or CasADi), with the jerk ``j = (a1 - a0) / h`` on the 1-dof joints and, when
+    ``root_da`` (6,) is given, ``j = root_da / h`` on the first 6 (free-flyer) rows: on SE(3)
+    the acceleration of ``integrate(q_k, d(s))`` at s = h is not d''(h), so the root's
+    acceleration increment over the interval is a variable of its own (block ``j``), fixed by
+    the interval's end-acceleration gap."""
+    j = (a1 - a0) / h
+    if root_da is not None:
+        if isinstance(j, np.ndarray):
+            j = np.concatenate([np.asarray(root_da, float) / h, j[6:]])
+        else:
+            j = ca.vertcat(root_da / h, j[6:])
+    return v0 * s + a0 * (s ** 2 / 2) + j * (s ** 3 / 6)
 
 
 def _twin_split(problem: DanceProblem):
@@ -269,7 +292,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     """Build the NLP of a DanceProblem (per-knot SX functions, ``map``-ped over the knots).
 
     The decision vector is knot-major: ``x = vec(Z)``, ``Z`` (n_z, K) with rows
-    ``[dq; v; a; f; s]`` (n_z = 3 nv_f + 38). Besides ``f`` and ``g`` (MX graphs of the mapped
+    ``[dq; v; a; f; s; j]`` (n_z = 3 nv_f + 44). Besides ``f`` and ``g`` (MX graphs of the mapped
     functions), the Nlp holds the exact constraint Jacobian and Lagrangian Hessian assembled
     from per-knot / per-interval SX derivatives (``functions["jac_g"]``,
     ``functions["hess_lag"]``, in ``casadi.nlpsol``'s signatures), which avoids expanding
@@ -310,7 +333,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     x = ca.MX.sym("x", nz * K)
     Z = ca.reshape(x, nz, K)
     rows = {"dq": (0, nv), "v": (nv, 2 * nv), "a": (2 * nv, 3 * nv), "f": (3 * nv, 3 * nv + 32),
-            "s": (3 * nv + 32, nz)}
+            "s": (3 * nv + 32, 3 * nv + 38), "j": (3 * nv + 38, nz)}
     x_blocks = {n: (slice(r0, r1), (r1 - r0, K)) for n, (r0, r1) in rows.items()}
     n_x = nz * K
 
@@ -349,10 +372,18 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     setp("ad", refs.driven_a.T)
     PAR_DM = ca.DM(PAR)
     QN0, QN1, HH = ca.DM(q_nom[:, :-1]), ca.DM(q_nom[:, 1:]), ca.DM(h.reshape(1, -1))
+    PAR_INT = np.zeros((3 * nd, K - 1))  # the driven joints' q, v, a at the intervals' midpoints
+    if nd:
+        from .problem import upper_body_spline
 
-    res = F_knot.map(K)(Z, PAR_DM)
+        spl = upper_body_spline(P.upper)
+        cols = [list(robot.upper_body_joints).index(j) for j in P.driven_joints]
+        PAR_INT = np.vstack([spl(mid_t, nu_)[:, cols].T for nu_ in range(3)])
+    PM = ca.DM(PAR_INT)
+
+    res = _map(F_knot, K)(Z, PAR_DM)
     R = dict(zip(names, res))
-    gaps = F_int.map(K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH)
+    gaps = _map(F_int, K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH, PM)
 
     # ---------------- constraints, built on placeholders of the residuals (affine in them)
     Rs_ = ca.MX.sym("r", n_r, K)
@@ -388,6 +419,9 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
             hold_rows.append(Gs[n_int + 3 * i:n_int + 3 * i + 3, k])
     if hold_rows:
         add("stance_hold", ca.vertcat(*hold_rows), 0.0, 0.0)
+    single = [(k, i) for k in range(K - 1) for i in range(2) if inside[k, i] and not inside[k, 1 - i]]
+    if single:
+        add("zmp_midpoint", ca.vertcat(*[Gs[n_int + 6 + 4 * i:n_int + 10 + 4 * i, k] for k, i in single]), 0.0, np.inf)
     add("centroidal_dynamics", out("dyn"), 0.0, 0.0)
     # contact: pose and velocity at the first knot of each contact run (at a landing knot the
     # groups landing_*), the stabilised sole acceleration at every contact knot; nothing that
@@ -456,7 +490,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
         cc = np.concatenate([np.arange(k * nz, (k + 1) * nz) for k in kc])
         E = ca.DM(ca.Sparsity.triplet(nz * Kc, n_x, rr.tolist(), cc.tolist()), 1.0)
     if Kc:
-        g = g + ca.mtimes(S_C, ca.vec(fns["C_coll"].map(Kc)(ZC, PAR_C)))
+        g = g + ca.mtimes(S_C, ca.vec(_map(fns["C_coll"], Kc)(ZC, PAR_C)))
 
     # ---------------- exact derivatives assembled from the per-knot / per-interval SX ones
     p_empty = ca.MX.sym("p", 0)
@@ -464,13 +498,13 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     lam_g = ca.MX.sym("lam_g", n_g)
     MU = ca.reshape(ca.mtimes(S_R.T, lam_g), n_r, K)
     NU = ca.reshape(ca.mtimes(S_G.T, lam_g), n_gap, K - 1)
-    Hk = ca.horzsplit(fns["H_knot"].map(K)(Z, PAR_DM, lam_f, MU), nz)
+    Hk = ca.horzsplit(_map(fns["H_knot"], K)(Z, PAR_DM, lam_f, MU), nz)
     if Kc:
         MUC = ca.reshape(ca.mtimes(S_C.T, lam_g), n_c, Kc)
-        Hc = ca.horzsplit(fns["H_coll"].map(Kc)(ZC, PAR_C, MUC), nz)
+        Hc = ca.horzsplit(_map(fns["H_coll"], Kc)(ZC, PAR_C, MUC), nz)
         for c, k in enumerate(kc):
             Hk[k] = Hk[k] + Hc[c]
-    Hi = ca.horzsplit(fns["H_int"].map(K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH, NU), 2 * nz)
+    Hi = ca.horzsplit(_map(fns["H_int"], K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH, PM, NU), 2 * nz)
     O = ca.MX(nz, nz)
     H = ca.diagcat(*Hk)
     H += ca.diagcat(*[b[:nz, :nz] for b in Hi], O) + ca.diagcat(O, *[b[nz:, nz:] for b in Hi])
@@ -479,14 +513,14 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     H += ca.vertcat(ca.horzcat(ca.MX(n_up, nz), upper), ca.MX(nz, n_x))
     hess_lag = ca.Function("nlp_hess_l", [x, p_empty, lam_f, lam_g], [ca.triu(H)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    Jk = ca.horzsplit(fns["J_knot"].map(K)(Z, PAR_DM), nz)
-    Ji = ca.horzsplit(fns["J_int"].map(K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH), 2 * nz)
+    Jk = ca.horzsplit(_map(fns["J_knot"], K)(Z, PAR_DM), nz)
+    Ji = ca.horzsplit(_map(fns["J_int"], K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH, PM), 2 * nz)
     n_gr = n_gap * (K - 1)
     J_gap = (ca.horzcat(ca.diagcat(*[b[:, :nz] for b in Ji]), ca.MX(n_gr, nz)) +
              ca.horzcat(ca.MX(n_gr, nz), ca.diagcat(*[b[:, nz:] for b in Ji])))
     Jg = ca.mtimes(S_R, ca.diagcat(*Jk)) + ca.mtimes(S_G, J_gap)
     if Kc:
-        Jc = ca.horzsplit(fns["J_coll"].map(Kc)(ZC, PAR_C), nz)
+        Jc = ca.horzsplit(_map(fns["J_coll"], Kc)(ZC, PAR_C), nz)
         Jg = Jg + ca.mtimes(S_C, ca.mtimes(ca.diagcat(*Jc), E))
     jac_g = ca.Function("nlp_jac_g", [x, p_empty], [g, Jg], ["x", "p"], ["g", "jac_g_x"])
 
@@ -527,7 +561,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
                 lo_k.append(-np.inf)
                 hi_k.append(robot.knee_straight[side] - robot.execution.theta_s - M.joint - qnk)
     bound("knee_margin", np.array(for_k, int), np.array(lo_k), np.array(hi_k))
-    vm = np.tile(robot.v_max[fv], K)
+    vm = np.tile(robot.v_max[fv] * (1.0 - M.velocity), K)
     bound("joint_velocity_limits", xi("v", range(6, nv), allk), -vm, vm)
     f0 = x_blocks["f"][0].start
     fz = [k * nz + f0 + 16 * i + r for k in allk for i in range(2) if fcontact[k, i] for r in range(16)]
@@ -551,6 +585,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
         bound("initial_stance", xi("s", range(6), [0]), refs.stance[0].reshape(-1), refs.stance[0].reshape(-1))
         if P.rest_start:
             bound("rest_start", np.concatenate([xi("v", range(nv), [0]), xi("a", range(nv), [0])]), 0.0, 0.0)
+    bound("last_jerk", xi("j", range(6), [K - 1]), 0.0, 0.0)
     if P.landing == "fixed" and P.landing_knots:
         idx, val = [], []
         for k, st in P.landing_knots.items():
@@ -574,7 +609,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     CT = R["cost_terms"]  # (nterm, K)
     cost_terms = {name: ca.sum2(CT[i, :]) for i, name in enumerate(COST_TERMS)}
     fcost = ca.sum1(ca.sum2(CT))
-    grad_f = ca.Function("nlp_grad_f", [x, p_empty], [fcost, ca.vec(fns["G_knot"].map(K)(Z, PAR_DM))],
+    grad_f = ca.Function("nlp_grad_f", [x, p_empty], [fcost, ca.vec(_map(fns["G_knot"], K)(Z, PAR_DM))],
                          ["x", "p"], ["f", "grad_f_x"])
 
     # ---------------- warm start: nominal (dq = 0), zero v and a (finite differences of the
@@ -597,9 +632,33 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
               np.concatenate(lbg), np.concatenate(ubg), x_blocks, g_groups, bound_groups, q_nom, vd, ad, h,
               corners_local, proxies, tuple(coll_pairs), 0.0, bool(codegen),
               {"knot": F_knot, "interval": F_int, "hess_lag": hess_lag, "jac_g": jac_g, "grad_f": grad_f,
-               "collision": kit["C_fun"]}, PAR)
+               "collision": kit["C_fun"]}, PAR, PAR_INT)
     nlp.build_time = time.perf_counter() - t_build
     return nlp
+
+
+def threads() -> int:
+    """Threads of the per-knot evaluations: ``OCP_DANCE_THREADS`` if set, else the CPUs this
+    process may use (at most 8)."""
+    import os
+
+    env = os.environ.get("OCP_DANCE_THREADS")
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise ValueError(f"OCP_DANCE_THREADS must be a positive integer, got {env!r}") from None
+    try:
+        return max(1, min(8, len(os.sched_getaffinity(0))))
+    except AttributeError:  # not on Linux
+        return max(1, min(8, os.cpu_count() or 1))
+
+
+def _map(f: ca.Function, n: int) -> ca.Function:
+    """``f`` mapped over n knots / intervals, on :func:`threads` threads (the evaluations are
+    independent; on 2 cores they took half of an iteration's time on one)."""
+    nt = min(threads(), n)
+    return f.map(n, "thread", nt) if nt > 1 else f.map(n)
 
 
 def landing_side(problem: DanceProblem, k: int, side: str) -> set:
@@ -646,7 +705,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
     nq_t, nv_t = twin.nq, twin.nv
     nv = len(tv_free)
     nd = len(tv_drv)
-    nz = 3 * nv + 38
+    nz = 3 * nv + 44
     mass = twin.mass
     mg = mass * GRAVITY
     nterm = len(COST_TERMS)
@@ -826,29 +885,67 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
     qa = twin.integrate_fn(qn0, ca.mtimes(Pv, z[0:nv]))
     qb = twin.integrate_fn(qn1, ca.mtimes(Pv, z1[0:nv]))
     v0, a0, v1, a1 = z[nv:2 * nv], z[2 * nv:3 * nv], z1[nv:2 * nv], z1[2 * nv:3 * nv]
-    q_pred = twin.integrate_fn(qa, ca.mtimes(Pv, c2_displacement(v0, a0, a1, hs, hs)))
+    jr = z[3 * nv + 38:3 * nv + 44]  # the root's acceleration increment h jerk on this interval
+    q_pred = twin.integrate_fn(qa, ca.mtimes(Pv, c2_displacement(v0, a0, a1, hs, hs, jr)))
     ce = _config_error(q_pred, qb)
     err = ca.vertcat(*[ce[int(r)] for r in tv_free])
-    hold = z1[3 * nv + 32:] - z[3 * nv + 32:]
+    hold = z1[3 * nv + 32:3 * nv + 38] - z[3 * nv + 32:3 * nv + 38]
     # velocity at the interval's end: d'(h) for the 1-dof joints; for the free-flyer the local
     # twist of q(s) = integrate(q_k, d(s)) at s = h, (R^T p', vee(R^T R')), which is not d'(h) on
     # SE(3) (d'(h) would leave a kink of O(h |w| |v|) at every knot: a 5 ms finite difference
     # reads it as an acceleration spike, up to 8 cm of ZMP on a fast turn)
     s_in = ca.SX.sym("s_in")
-    q_s = twin.integrate_fn(qa, ca.mtimes(Pv, c2_displacement(v0, a0, a1, hs, s_in)))
+    # and likewise its acceleration, the time derivative of that twist (Pinocchio's free-flyer
+    # a), which the root's jerk variable matches to a_k+1: C2 on SE(3) (with the 1-dof joints'
+    # d''(h) alone, the root's acceleration jumped at every knot by up to 0.5 m/s^2 and rad/s^2
+    # on a dance, 1-3 cm of ZMP between the knots where the dynamics are enforced)
+    q_s = twin.integrate_fn(qa, ca.mtimes(Pv, c2_displacement(v0, a0, a1, hs, s_in, jr)))
     R_s = quat_to_rot(q_s[3:7])
     dR_s = ca.reshape(ca.jacobian(ca.reshape(R_s, 9, 1), s_in), 3, 3)
-    tw_end = ca.substitute(ca.vertcat(ca.mtimes(R_s.T, ca.jacobian(q_s[0:3], s_in)), _vee(ca.mtimes(R_s.T, dR_s))),
-                           s_in, hs)
+    tw_s = ca.vertcat(ca.mtimes(R_s.T, ca.jacobian(q_s[0:3], s_in)), _vee(ca.mtimes(R_s.T, dR_s)))
+    tw_end = ca.substitute(tw_s, s_in, hs)
+    acc_end = ca.substitute(ca.jacobian(tw_s, s_in), s_in, hs)
     vel_end = ca.vertcat(tw_end, (v0 + hs * (a0 + a1) / 2)[6:])
-    gap = ca.vertcat(err, v1 - vel_end, hold)
+    # the ZMP at the interval's midpoint, from the interpolant's own state there (driven joints:
+    # the spline's q, v, a, parameters ``pm``), in the support sole shrunk by margins.cop (rows
+    # used on single-support intervals): the dynamics hold at the knots only, and between them
+    # the ZMP of a fast dance drifts from the knots' CoP by up to 2 cm (measured on mct_dance)
+    pm = ca.SX.sym("pm", 3 * nd)
+    sm = hs / 2
+    jj = (a1 - a0) / hs
+    Pqd = np.zeros((nq_t, nd))
+    Pqd[tq_drv, np.arange(nd)] = 1.0
+    Pqd = ca.DM(Pqd)
+    q_m = twin.integrate_fn(qa, ca.mtimes(Pv, c2_displacement(v0, a0, a1, hs, sm, jr)))
+    q_m = q_m + ca.mtimes(Pqd, pm[0:nd] - ca.mtimes(Pqd.T, q_m))
+    v_m = (ca.mtimes(Pv, ca.vertcat(ca.substitute(tw_s, s_in, sm), (v0 + a0 * sm + jj * sm ** 2 / 2)[6:])) +
+           ca.mtimes(Pd, pm[nd:2 * nd]))
+    a_m = (ca.mtimes(Pv, ca.vertcat(ca.substitute(ca.jacobian(tw_s, s_in), s_in, sm), (a0 + jj * sm)[6:])) +
+           ca.mtimes(Pd, pm[2 * nd:3 * nd]))
+    com_m, _hm_m, hd_m = twin.com_h_hdot_fn(q_m, v_m, a_m)
+    f_m = hd_m[0:3] / mg + ca.DM([0, 0, 1.0])  # contact force [in m g]
+    zmp_mid = []
+    for i in range(2):
+        sxy, syaw = z[3 * nv + 32 + 3 * i:3 * nv + 34 + 3 * i], z[3 * nv + 34 + 3 * i]
+        n_s = hd_m[3:6] / mg + ca.cross(com_m - ca.vertcat(sxy, 0), f_m)  # moment about the sole centre
+        rx, ry = -n_s[1], n_s[0]  # f_z (zmp - sole centre), world axes
+        cs, sn = ca.cos(syaw), ca.sin(syaw)
+        u, w = cs * rx + sn * ry, -sn * rx + cs * ry
+        zmp_mid.append(ca.vertcat(cx * f_m[2] - u, cx * f_m[2] + u, cy * f_m[2] - w, cy * f_m[2] + w))
+    core = ca.vertcat(err, v1 - vel_end, a1[0:6] - acc_end, hold)
+    gap = ca.vertcat(core, *zmp_mid)
     n_gap = gap.numel()
-    n_int = 2 * nv
-    F_int = ca.Function("interval", [z, z1, qn0, qn1, hs], [gap])
+    n_int = 2 * nv + 6
+    F_int = ca.Function("interval", [z, z1, qn0, qn1, hs, pm], [gap])
     zz = ca.vertcat(z, z1)
     nu = ca.SX.sym("nu", n_gap)
-    H_int = ca.Function("H_int", [z, z1, qn0, qn1, hs, nu], [ca.hessian(ca.dot(nu, gap), zz)[0]])
-    J_int = ca.Function("J_int", [z, z1, qn0, qn1, hs], [ca.jacobian(gap, zz)])
+    # the Lagrangian's Hessian leaves out the zmp_midpoint rows' curvature: inequalities that
+    # bind only where the ZMP nears a sole edge between the knots (their multipliers are
+    # zero elsewhere), and their second derivatives (whole-body dynamics over two knots)
+    # made an iteration 4.6x dearer and the compile 3x longer, measured on a 1.5-s window
+    H_int = ca.Function("H_int", [z, z1, qn0, qn1, hs, pm, nu],
+                        [ca.hessian(ca.dot(nu[0:core.numel()], core), zz)[0]])
+    J_int = ca.Function("J_int", [z, z1, qn0, qn1, hs, pm], [ca.jacobian(gap, zz)])
 
     # the derivative functions, compiled to C when asked (cached on disk; values identical)
     fns = {"H_knot": H_knot, "J_knot": J_knot, "G_knot": G_knot, "H_int": H_int, "J_int": J_int,

@@ -27,7 +27,7 @@ from .problem import InitialState, make_problem
 from .solve import SolveResult, solve
 from .transcription import transcribe
 
-__all__ = ["plan_windows", "solve_dance"]
+__all__ = ["guess_from_motion", "plan_windows", "solve_dance"]
 
 
 def _double_support_times(tasks: TaskSequence) -> list[float]:
@@ -72,7 +72,8 @@ def plan_windows(tasks: TaskSequence, t_start: float, t_end: float, window_s: fl
 
 
 def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, window_s: float = 10.0,
-                overlap_s: float = 2.0, progress=None, codegen: bool = False, **problem_kw) -> SolveResult:
+                overlap_s: float = 2.0, progress=None, codegen: bool = False, guess=None,
+                **problem_kw) -> SolveResult:
     """Solve the whole dance window by window (:func:`plan_windows`) and assemble the result.
 
     Args:
@@ -80,6 +81,9 @@ def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, wi
         window_s, overlap_s: [s] window length and overlap.
         progress: callable(str) for one line per window, or None.
         codegen: compile the derivative functions (:func:`~ocp_dance.ocp.transcription.transcribe`).
+        guess: a Motion of the same robot over the dance (the baseline's) to start every
+            window from (:func:`guess_from_motion`) instead of the IK nominal; the overlap with
+            the previous window still starts from that window's solution.
         **problem_kw: passed to ``make_problem`` (weights, margins, landing, solver_options...).
 
     Returns:
@@ -102,7 +106,8 @@ def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, wi
         p = make_problem(robot, tasks, window=(a, b), dt_ocp=dt_ocp, upper=upper, initial=initial,
                          rest_end=last, driven=driven, **problem_kw)
         nlp = transcribe(p, codegen=codegen)
-        x0 = _warm_start(nlp, parts[-1][0]) if parts else None
+        base = guess_from_motion(nlp, guess) if guess is not None else None
+        x0 = _warm_start(nlp, parts[-1][0], base) if parts else base
         r = solve(nlp, x0=x0, progress=say)
         w = {"window_s": [a, b], "junction_s": j, "n_knots": p.n_knots, "iterations": r.iterations,
              "build_s": r.build_time, "solve_s": r.solve_time, "success": r.success, "status": r.status,
@@ -125,15 +130,65 @@ def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, wi
     return _assemble(full, parts, stats, time.perf_counter() - t_all)
 
 
-def _warm_start(nlp, prev: SolveResult) -> np.ndarray:
+def guess_from_motion(nlp, motion) -> np.ndarray:
+    """(n_x,) initial guess of a window from a Motion (e.g. the baseline's): at each knot the
+    free joints' offsets from the nominal (the Motion interpolated on the manifold),
+    velocities and accelerations (central differences at its samples, interpolated); forces, stance poses and the root's
+    acceleration increments as in the nominal guess (the weight shared by the loaded feet, the
+    plan's stances, zero). Clipped into the bounds.
+
+    Raises:
+        ValueError: the Motion is of another robot or does not cover the window.
+    """
+    import pinocchio as pin
+
+    P = nlp.problem
+    robot = P.robot
+    if motion.robot != robot.name or motion.q.shape[1] != robot.nq:
+        raise ValueError(f"guess motion is for {motion.robot} (nq {motion.q.shape[1]}), not {robot.name}")
+    t0, t1 = P.window
+    if motion.t[0] > t0 + 1e-9 or motion.t[-1] < t1 - 1e-9:
+        raise ValueError(f"guess motion covers [{motion.t[0]:.3f}, {motion.t[-1]:.3f}] s, not the window [{t0:.3f}, {t1:.3f}] s")
+    model, fullm = nlp.twin.model, robot.model
+    fr = nlp.tv_free
+    K = P.n_knots
+    nz = len(nlp.x0) // K
+    Z = nlp.x0.reshape(K, nz).T.copy()
+    tt, Q = np.asarray(motion.t, float), np.asarray(motion.q, float)
+
+    def at(t):
+        """(q, v, a) of the twin at t: q interpolated on the manifold between the two samples
+        around t, v and a from central differences at those samples, interpolated linearly."""
+        t = min(max(t, tt[0]), tt[-1])
+        i = int(np.clip(np.searchsorted(tt, t) - 1, 1, len(tt) - 3))
+        w = (t - tt[i]) / (tt[i + 1] - tt[i])
+        q = pin.interpolate(fullm, Q[i], Q[i + 1], float(np.clip(w, 0.0, 1.0)))[nlp.q_idx]
+        va = []
+        for j in (i, i + 1):
+            qm, q0, qp = (Q[j + o][nlp.q_idx] for o in (-1, 0, 1))
+            hm, hp = tt[j] - tt[j - 1], tt[j + 1] - tt[j]
+            dm, dp = pin.difference(model, q0, qm), pin.difference(model, q0, qp)
+            va.append(((dp - dm) / (hm + hp), 2 * (dp / hp + dm / hm) / (hm + hp)))
+        return q, (1 - w) * va[0][0] + w * va[1][0], (1 - w) * va[0][1] + w * va[1][1]
+
+    sl = {n: nlp.x_blocks[n][0] for n in ("dq", "v", "a")}
+    for k, t in enumerate(P.knots):
+        q, v, a = at(t)
+        Z[sl["dq"], k] = pin.difference(model, nlp.q_nom[:, k], q)[fr]
+        Z[sl["v"], k] = v[fr]
+        Z[sl["a"], k] = a[fr]
+    return np.clip(Z.T.reshape(-1), nlp.lbx, nlp.ubx)
+
+
+def _warm_start(nlp, prev: SolveResult, base: np.ndarray | None = None) -> np.ndarray:
     """Initial guess of a window: the previous window's solution on the knots they share
-    (the overlap, same times), the window's own nominal guess after it."""
+    (the overlap, same times), ``base`` (default the window's own nominal guess) after it."""
     import pinocchio as pin
 
     P = nlp.problem
     K = P.n_knots
     nz = len(nlp.x0) // K
-    Z = nlp.x0.reshape(K, nz).T.copy()
+    Z = (nlp.x0 if base is None else base).reshape(K, nz).T.copy()
     Zp = prev.x.reshape(len(prev.t), -1).T
     model = nlp.twin.model
     fr = nlp.tv_free
@@ -152,7 +207,7 @@ def _assemble(full, parts, stats, wall: float) -> SolveResult:
     keep = [(r, slice(0, kj + (1 if idx == len(parts) - 1 else 0)))
             for idx, (r, kj) in enumerate(parts)]
     cat = {name: np.concatenate([getattr(r, name)[sl] for r, sl in keep])
-           for name in ("t", "q", "q_reduced", "v", "a", "forces", "stance")}
+           for name in ("t", "q", "q_reduced", "v", "a", "forces", "stance", "jerk")}
     if len(cat["t"]) != full.n_knots or np.abs(cat["t"] - full.knots).max() > 1e-9:
         raise RuntimeError("window grids do not match the dance's knot grid")
     first = parts[0][0]

@@ -20,7 +20,7 @@ Method (per side, all sides handled in the same pass):
    ``robot.upper_body_map``). A frame collides for that side when a pair of
    :class:`~ocp_dance.robots.collision.SelfCollision` with exactly one geometry on the arm
    (torso, pelvis, head, legs, the other arm, the arm's own shoulder link) has a distance
-   below ``margin``.
+   below ``margin`` (``leg_margin`` when the other geometry is on a leg).
 3. For every run of colliding checked frames ``[t_a, t_b]``, a bump of ``step`` [rad] times a
    Tukey window (1 on ``[t_a, t_b]``, raised-cosine tapers over ``pad`` = 0.25 s on either
    side, 0 beyond) is added to the shoulder-roll joint, in the abduction direction
@@ -29,8 +29,10 @@ Method (per side, all sides handled in the same pass):
    ``max_iter`` iterations. Bumps of successive iterations stack: the longest runs (the
    first ones) get the widest base, the deepest frames the most abduction.
 4. If the modified joint then exceeds ``vmax_fraction * v_max``, it is passed to
-   :func:`~ocp_dance.retarget.limits.limit_velocity` (with its position limits) and every
-   checked frame is re-checked once; the report's "after" figures are that final check.
+   :func:`~ocp_dance.retarget.limits.limit_velocity` (with its position limits; capped at 95 %
+   of that speed, the change it makes smoothed by a Gaussian of 20 ms so that no velocity kink
+   is left) and every checked frame is re-checked once; the report's "after" figures are that
+   final check.
 
 Frames more than ``pad`` away from every colliding run are returned bit for bit (unless the
 velocity cap of step 4 had to act, which is reported). Only the shoulder-roll joints change.
@@ -119,6 +121,26 @@ def _tukey(t: np.ndarray, ta: float, tb: float, pad: float) -> np.ndarray:
     return w
 
 
+#: [s] standard deviation of the Gaussian that smooths what the speed cap changed.
+CAP_SMOOTH_S = 0.02
+
+
+def _smooth_cap(col: np.ndarray, dt: float, vmax: float, lo: float, hi: float) -> np.ndarray:
+    """``limit_velocity`` of a column, with the change it makes smoothed (Gaussian of
+    :data:`CAP_SMOOTH_S`) so that the arm stays smooth: the limiter scales half-oscillations by
+    factors that meet with a velocity kink, which the 5 ms differences of the evaluator read as
+    an acceleration spike of the whole body (on mct_dance a yaw-friction ratio of 1.06 at one
+    sample). Capped a little below ``vmax`` first, and once more without smoothing in the rare
+    case the smoothed change still exceeds it."""
+    from scipy.ndimage import gaussian_filter1d
+
+    capped = limit_velocity(col, dt, 0.95 * vmax, lo, hi)
+    new = np.clip(col + gaussian_filter1d(capped - col, CAP_SMOOTH_S / dt, mode="nearest"), lo, hi)
+    if np.any(np.abs(np.diff(new)) > vmax * dt * (1 + 1e-12)):
+        new = limit_velocity(new, dt, vmax, lo, hi)
+    return new
+
+
 def _shoulder_roll(robot: Robot, side: str) -> str | None:
     for j, d in robot.upper_body_map.items():
         if d.angle == f"{side}_shoulder_roll":
@@ -127,7 +149,7 @@ def _shoulder_roll(robot: Robot, side: str) -> str | None:
 
 
 def avoid_arm_collisions(robot: Robot, t: np.ndarray, upper_q: np.ndarray, margin: float = 0.01,
-                         stride: int = 2, max_iter: int = 12, step: float = 0.05, pad: float = 0.25,
+                         leg_margin: float | None = None, stride: int = 2, max_iter: int = 12, step: float = 0.05, pad: float = 0.25,
                          vmax_fraction: float = 0.9,
                          checker: SelfCollision | None = None,
                          body_q: np.ndarray | None = None) -> tuple[np.ndarray, AvoidReport]:
@@ -138,6 +160,8 @@ def avoid_arm_collisions(robot: Robot, t: np.ndarray, upper_q: np.ndarray, margi
         t: (N,) [s] uniformly sampled times.
         upper_q: (N, J) upper-body joint values [rad] in ``robot.upper_body_joints`` order.
         margin: [m] clearance required between an arm and the rest of the robot.
+        leg_margin: [m] clearance required between an arm and a leg (default ``margin``): more
+            room where the legs of the generated motion may leave the nominal ``body_q``.
         stride: check every ``stride``-th frame (and the last one).
         max_iter: bump iterations at most.
         step: [rad] abduction added per iteration to a colliding run.
@@ -177,14 +201,21 @@ def avoid_arm_collisions(robot: Robot, t: np.ndarray, upper_q: np.ndarray, margi
                         geom.geometryObjects[cp.second].parentJoint in sub] for cp in geom.collisionPairs],
                       bool).reshape(-1, 2)
         mask = on[:, 0] != on[:, 1]
+        # per pair, the clearance asked for: leg_margin where the other geometry is on a leg
+        legs = {k for s_ in SIDES for k in range(model.njoints)
+                if model.getJointId(robot.leg_joints[s_][0]) in model.supports[k]}
+        other = np.array([geom.geometryObjects[cp.second if a else cp.first].parentJoint
+                          for cp, (a, _) in zip(geom.collisionPairs, on)])
+        need = np.where(np.isin(other, list(legs)), margin if leg_margin is None else leg_margin, margin)
         iq = model.joints[jid].idx_q
-        sides[side] = dict(joint=j, col=robot.upper_body_joints.index(j), mask=mask,
+        sides[side] = dict(joint=j, col=robot.upper_body_joints.index(j), mask=mask, need=need[mask],
                            dir=robot.upper_body_map[j].sign * ABDUCTION[side],
                            lo=float(robot.q_lower[iq - 7]), hi=float(robot.q_upper[iq - 7]),
                            vmax=vmax_fraction * float(robot.v_max[model.joints[jid].idx_v - 6]))
 
     q0 = robot.standing_q()
     dmin = {s: np.full(n, np.inf) for s in sides}  # per frame (checked ones) arm-to-rest minimum
+    slack = {s: np.full(n, np.inf) for s in sides}  # per frame min of distance - clearance asked
 
     def check(frames: np.ndarray) -> None:
         q = q0.copy()
@@ -194,10 +225,12 @@ def avoid_arm_collisions(robot: Robot, t: np.ndarray, upper_q: np.ndarray, margi
             q[robot.upper_body_q] = uq[k]
             d = sc.distances(q)
             for s, info in sides.items():
-                dmin[s][k] = d[info["mask"]].min() if info["mask"].any() else np.inf
+                if info["mask"].any():
+                    dm = d[info["mask"]]
+                    dmin[s][k], slack[s][k] = dm.min(), (dm - info["need"]).min()
 
     def colliding(s: str) -> np.ndarray:
-        return checked[dmin[s][checked] < margin]
+        return checked[slack[s][checked] < 0]
 
     check(checked)
     reports = {s: SideReport(joint=info["joint"], frames_before=colliding(s),
@@ -241,7 +274,7 @@ def avoid_arm_collisions(robot: Robot, t: np.ndarray, upper_q: np.ndarray, margi
         c = info["col"]
         col = uq[:, c]
         if n > 1 and np.any(col != u_in[:, c]) and np.any(np.abs(np.diff(col)) > info["vmax"] * dt * (1 + 1e-12)):
-            new = limit_velocity(col, dt, info["vmax"], info["lo"], info["hi"])
+            new = _smooth_cap(col, dt, info["vmax"], info["lo"], info["hi"])
             recheck |= new != col
             uq[:, c] = new
             reports[s].velocity_limited = True
