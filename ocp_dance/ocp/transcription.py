@@ -696,7 +696,16 @@ _KITS: dict = {}
 def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
     """The per-knot and per-interval SX functions and their layout (cached, see _KITS)."""
     robot = P.robot
-    key = (robot.name, str(robot.urdf), tuple(P.free_joints), tuple(P.driven_joints), P.q_upper_ref.tobytes(),
+    # the frozen joints' values only: the free and driven entries of q_upper_ref (the window's
+    # first upper-body pose) do not enter the functions, and keying on them rebuilt (and
+    # re-hashed) every function for every window, 3-4 s each on the default dance
+    moving = np.zeros(robot.nq, bool)
+    moving[:7] = True
+    for name in tuple(P.free_joints) + tuple(P.driven_joints):
+        jm = robot.model.joints[robot.model.getJointId(name)]
+        moving[jm.idx_q:jm.idx_q + jm.nq] = True
+    frozen = np.where(moving, 0.0, P.q_upper_ref)
+    key = (robot.name, str(robot.urdf), tuple(P.free_joints), tuple(P.driven_joints), frozen.tobytes(),
            P.margins, tuple(map(float, robot.sole_size)), id(proxies), bool(codegen))
     if key in _KITS:
         return _KITS[key]
