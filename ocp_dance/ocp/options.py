@@ -4,8 +4,8 @@
 
     [ocp]
     dt_ocp = 0.04        # [s] knot spacing (each segment between task boundaries split evenly)
-    window_s = 10.0      # [s] window length; dances longer than window_s + overlap_s are cut
-    overlap_s = 2.0      # [s] overlap of consecutive windows
+    window_s = 20.0      # [s] window length; dances longer than window_s + overlap_s are cut
+    overlap_s = 1.5      # [s] overlap of consecutive windows
     landing = "free"     # "free": landing poses optimised (cost to the dancer's); "fixed"
     codegen = true       # compile the derivative functions to C (cached; ~5x faster)
     max_iter = 300       # IPOPT iterations per window
@@ -31,8 +31,8 @@ class OcpOptions:
     """Validated ``[ocp]`` table (see the module docstring)."""
 
     dt_ocp: float = 0.04
-    window_s: float = 10.0
-    overlap_s: float = 2.0
+    window_s: float = 20.0
+    overlap_s: float = 1.5
     landing: str = "free"
     codegen: bool = True
     max_iter: int = 300

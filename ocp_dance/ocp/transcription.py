@@ -478,7 +478,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     S_G = ca.sparsify(ca.evalf(ca.jacobian(g_ph, vg)))
     S_C = ca.sparsify(ca.evalf(ca.jacobian(g_ph, vc)))
     allv = ca.vertcat(vr, vg, vc)
-    g_const = np.asarray(ca.evalf(ca.substitute(g_ph, allv, ca.DM.zeros(allv.numel()))))
+    g_const = np.asarray(ca.Function("g_const", [allv], [g_ph])(ca.DM.zeros(allv.numel())))
     g_const = ca.DM(g_const.reshape(-1))
     R_all = ca.vertcat(*[R[n] for n in _CON_OUTPUTS])
     g = ca.mtimes(S_R, ca.vec(R_all)) + ca.mtimes(S_G, ca.vec(gaps)) + g_const

@@ -1,7 +1,8 @@
 """Long dances as a chain of overlapping OCP windows (receding horizon, solved once each).
 
 A dance of 35 s has about 900 knots; IPOPT's cost per iteration grows linearly with the
-horizon but its iteration count grows too, and a failure anywhere loses everything. So
+horizon while its iteration count hardly does (about 30 per window on the default dance,
+whatever the window's length), but memory grows and a failure anywhere loses everything. So
 :func:`solve_dance` cuts the horizon at task boundaries into windows of about
 ``window_s`` seconds that overlap by about ``overlap_s``: window i+1 starts at a knot of
 window i (a task boundary, so both grids agree there) inside that overlap, from window i's
@@ -37,8 +38,8 @@ def _double_support_times(tasks: TaskSequence) -> list[float]:
     return sorted(0.5 * (t.t0 + t.tf) for t in tasks.sequence if isinstance(t, Stand))
 
 
-def plan_windows(tasks: TaskSequence, t_start: float, t_end: float, window_s: float = 10.0,
-                 overlap_s: float = 2.0) -> list[tuple[float, float, float]]:
+def plan_windows(tasks: TaskSequence, t_start: float, t_end: float, window_s: float = 20.0,
+                 overlap_s: float = 1.5) -> list[tuple[float, float, float]]:
     """Windows ``(start, junction, end)`` [s] covering [t_start, t_end].
 
     Window i spans [start_i, end_i]; its motion is kept on [start_i, junction_i] and window
@@ -71,8 +72,8 @@ def plan_windows(tasks: TaskSequence, t_start: float, t_end: float, window_s: fl
         a = j
 
 
-def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, window_s: float = 10.0,
-                overlap_s: float = 2.0, progress=None, codegen: bool = False, guess=None,
+def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, window_s: float = 20.0,
+                overlap_s: float = 1.5, progress=None, codegen: bool = False, guess=None,
                 **problem_kw) -> SolveResult:
     """Solve the whole dance window by window (:func:`plan_windows`) and assemble the result.
 
