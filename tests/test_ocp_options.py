@@ -34,3 +34,16 @@ def test_bad_fields_name_the_field(table, field):
         ocp_options(table, "p.toml")
     msg = str(e.value)
     assert "p.toml" in msg and field in msg and "\n" not in msg
+
+
+def test_threads_from_the_environment(monkeypatch):
+    from ocp_dance.errors import InputError
+    from ocp_dance.ocp.transcription import threads
+
+    monkeypatch.setenv("OCP_DANCE_THREADS", "3")
+    assert threads() == 3
+    monkeypatch.setenv("OCP_DANCE_THREADS", "zero")
+    with pytest.raises(InputError, match="OCP_DANCE_THREADS"):
+        threads()
+    monkeypatch.delenv("OCP_DANCE_THREADS")
+    assert 1 <= threads() <= 8

@@ -645,9 +645,14 @@ def threads() -> int:
     env = os.environ.get("OCP_DANCE_THREADS")
     if env:
         try:
-            return max(1, int(env))
+            n = int(env)
         except ValueError:
-            raise ValueError(f"OCP_DANCE_THREADS must be a positive integer, got {env!r}") from None
+            n = 0
+        if n < 1:
+            from ..errors import InputError
+
+            raise InputError("environment", "OCP_DANCE_THREADS", f"a positive integer, got {env!r}")
+        return n
     try:
         return max(1, min(8, len(os.sched_getaffinity(0))))
     except AttributeError:  # not on Linux
