@@ -1,0 +1,1 @@
+"""MuJoCo execution of Motions (in progress: the model)."""

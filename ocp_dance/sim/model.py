@@ -1,0 +1,183 @@
+"""The MuJoCo model of a registry robot, built with ``mujoco.MjSpec`` from the Pinocchio model.
+
+Pinocchio parsed the robot's URDF (the project's single source of model truth), so the
+kinematic tree, joint axes and limits and the link inertias (fixed links merged into their
+joint's body, as Pinocchio does) are taken from ``robot.model``, not re-parsed:
+
+* one body per Pinocchio joint at its ``jointPlacements`` in the parent body, with the
+  joint's inertia (mass, centre of mass, rotational inertia about it);
+* the root is a free joint; every other joint is a hinge about its axis (Pinocchio's RX, RY,
+  RZ or unaligned revolute joints), its range the URDF position limits;
+* a floor plane and one box per sole of the robot TOML's sole size (``robot.sole_size``),
+  its bottom face on the sole plane: the soles are the only geometries that collide, and only
+  with the floor;
+* one position servo per actuated joint (``kp``, ``kd`` per joint: default proportional to the
+  mass the joint carries), its force limited to the URDF effort limit.
+
+>>> from ocp_dance.robots import load_robot
+>>> sim = build_model(load_robot("talos"))  # doctest: +SKIP
+>>> sim.model.nu == len(sim.joint_names)  # doctest: +SKIP
+True
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SimModel", "SOLE_THICKNESS", "build_model", "qpos_from_pinocchio"]
+
+#: [m] thickness of the sole boxes (their bottom face is the sole plane).
+SOLE_THICKNESS = 0.01
+#: [s] default simulation step.
+TIMESTEP = 0.001
+
+
+@dataclass
+class SimModel:
+    """A compiled MuJoCo model of a robot.
+
+    Attributes:
+        model: ``mujoco.MjModel``.
+        joint_names: actuated joints, in actuator order (the Motion's / Pinocchio's order of
+            ``robot.actuated_joints``).
+        qpos_adr, dof_adr: (n,) addresses of those joints in ``qpos`` / ``qvel``.
+        sole_geoms: (2,) geom ids of the [left, right] sole boxes; floor_geom: the floor's.
+        kp, kd: (n,) servo gains [N m/rad, N m s/rad]; effort: (n,) force limits [N m].
+    """
+
+    model: object
+    joint_names: list[str]
+    qpos_adr: np.ndarray
+    dof_adr: np.ndarray
+    sole_geoms: np.ndarray
+    floor_geom: int
+    kp: np.ndarray
+    kd: np.ndarray
+    effort: np.ndarray
+
+
+def _quat_wxyz(R: np.ndarray) -> np.ndarray:
+    import pinocchio as pin
+
+    q = pin.Quaternion(R)
+    return np.array([q.w, q.x, q.y, q.z])
+
+
+def _hinge_axis(jm) -> np.ndarray:
+    name = jm.shortname()
+    axes = {"JointModelRX": [1.0, 0, 0], "JointModelRY": [0, 1.0, 0], "JointModelRZ": [0, 0, 1.0]}
+    if name in axes:
+        return np.array(axes[name])
+    if name == "JointModelRevoluteUnaligned":
+        return np.asarray(jm.extract().axis, float)
+    raise ValueError(f"joint type {name} is not supported by the MuJoCo model (revolute joints only)")
+
+
+def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
+                kd: np.ndarray | None = None) -> SimModel:
+    """Build and compile the MuJoCo model of ``robot`` (see the module docstring).
+
+    Args:
+        robot: registry robot.
+        timestep: [s] simulation step.
+        kp, kd: (n,) servo gains per actuated joint; default ``kp = 60 g m_sub`` [N m/rad]
+            (m_sub: the mass of the joint's subtree plus, for leg joints, the whole robot's,
+            which they carry), ``kd = 2 sqrt(kp * 0.1)`` (critically damped on 0.1 kg m^2).
+
+    Raises:
+        ValueError: a joint type the model cannot express.
+    """
+    import mujoco
+    import pinocchio as pin
+
+    pm = robot.model
+    spec = mujoco.MjSpec()
+    spec.compiler.degree = False  # joint ranges in radians (MJCF's default is degrees)
+    spec.option.timestep = float(timestep)
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05])
+    floor.contype, floor.conaffinity = 1, 2
+    floor.friction = [1.0, 0.02, 0.001]
+
+    bodies = {0: spec.worldbody}
+    total = float(sum(pm.inertias[j].mass for j in range(pm.njoints)))
+    subtree = np.zeros(pm.njoints)
+    for j in range(pm.njoints - 1, 0, -1):
+        subtree[j] += pm.inertias[j].mass
+        subtree[pm.parents[j]] += subtree[j]
+    legs = set()
+    for side in ("left", "right"):
+        legs |= set(robot.leg_joints[side])
+    names, qadr, dadr, gains = [], [], [], []
+    for j in range(1, pm.njoints):
+        M = pm.jointPlacements[j]
+        parent = bodies[pm.parents[j]]
+        body = parent.add_body(name=pm.names[j] + "_body", pos=M.translation.tolist(), quat=_quat_wxyz(M.rotation).tolist())
+        I = pm.inertias[j]
+        if I.mass > 0:
+            body.mass = float(I.mass)
+            body.ipos = np.asarray(I.lever, float).tolist()
+            Ic = np.asarray(I.inertia, float)
+            body.fullinertia = [Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]]
+            body.explicitinertial = True
+        jm = pm.joints[j]
+        if jm.shortname() == "JointModelFreeFlyer":
+            body.add_freejoint(name=pm.names[j])
+        else:
+            lo, hi = float(pm.lowerPositionLimit[jm.idx_q]), float(pm.upperPositionLimit[jm.idx_q])
+            jt = body.add_joint(name=pm.names[j], type=mujoco.mjtJoint.mjJNT_HINGE, axis=_hinge_axis(jm).tolist(),
+                                range=[lo, hi], limited=mujoco.mjtLimited.mjLIMITED_TRUE, armature=0.01, damping=0.1)
+            del jt
+            names.append(pm.names[j])
+            carried = subtree[j] + (total if pm.names[j] in legs else 0.0)
+            gains.append(60.0 * 9.81 * max(carried, 0.5) * 0.1)
+        bodies[j] = body
+
+    # sole boxes, bottom face on the sole plane, centred on the sole centre
+    L, W = (float(x) for x in robot.sole_size)
+    sole_ids = []
+    for i, frame in enumerate(robot.sole_frames):
+        fid = pm.getFrameId(frame)
+        fr = pm.frames[fid]
+        P = fr.placement
+        centre = P.translation + P.rotation @ (np.asarray(robot.sole_offsets[i], float) + [0, 0, SOLE_THICKNESS / 2])
+        g = bodies[fr.parentJoint].add_geom(name=f"{('left', 'right')[i]}_sole", type=mujoco.mjtGeom.mjGEOM_BOX,
+                                             size=[L / 2, W / 2, SOLE_THICKNESS / 2], pos=centre.tolist(),
+                                             quat=_quat_wxyz(P.rotation).tolist())
+        g.contype, g.conaffinity = 2, 1
+        g.friction = [1.0, 0.02, 0.001]
+        g.condim = 6
+        sole_ids.append(g.name)
+
+    # actuated joints in the robot's (Motion's) order
+    order = list(robot.actuated_joints)
+    by_name = dict(zip(names, gains))
+    kp_v = np.array([by_name[n] for n in order]) if kp is None else np.asarray(kp, float)
+    kd_v = 2.0 * np.sqrt(kp_v * 0.1) if kd is None else np.asarray(kd, float)
+    effort = np.array([float(pm.effortLimit[pm.joints[pm.getJointId(n)].idx_v]) for n in order])
+    for n, p_, d_, e in zip(order, kp_v, kd_v, effort):
+        a = spec.add_actuator(name=n, target=n, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a.set_to_position(kp=float(p_), kv=float(d_))
+        if e > 0:
+            a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            a.forcerange = [-e, e]
+    model = spec.compile()
+    qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in order])
+    dadr = np.array([model.jnt_dofadr[model.joint(n).id] for n in order])
+    soles = np.array([model.geom(n).id for n in sole_ids])
+    return SimModel(model, order, qadr, dadr, soles, model.geom("floor").id, kp_v, kd_v, effort)
+
+
+def qpos_from_pinocchio(sim: SimModel, robot, q: np.ndarray) -> np.ndarray:
+    """MuJoCo ``qpos`` of a Pinocchio configuration q (nq,): the free joint's position and
+    quaternion (Pinocchio x, y, z, w -> MuJoCo w, x, y, z), then the actuated joints."""
+    m = sim.model
+    qpos = np.zeros(m.nq)
+    qpos[0:3] = q[0:3]
+    qpos[3:7] = [q[6], q[3], q[4], q[5]]
+    pm = robot.model
+    for n, a in zip(sim.joint_names, sim.qpos_adr):
+        qpos[a] = q[pm.joints[pm.getJointId(n)].idx_q]
+    return qpos

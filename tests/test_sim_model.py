@@ -1,0 +1,71 @@
+"""The MuJoCo model built from the Pinocchio model: same kinematics and inertia as Pinocchio,
+soles the only floor contacts, and the standing posture stands."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+import pinocchio as pin  # noqa: E402
+
+from ocp_dance.robots import load_robot  # noqa: E402
+from ocp_dance.sim.model import SOLE_THICKNESS, build_model, qpos_from_pinocchio  # noqa: E402
+
+
+@pytest.fixture(scope="module", params=["talos", "g1"])
+def robot_sim(request):
+    robot = load_robot(request.param)
+    return robot, build_model(robot)
+
+
+def test_kinematics_and_inertia_match_pinocchio(robot_sim):
+    robot, sim = robot_sim
+    m, pm = sim.model, robot.model
+    d, data = mujoco.MjData(m), pm.createData()
+    rng = np.random.default_rng(5)
+    assert abs(m.body_subtreemass[1] - sum(I.mass for I in pm.inertias)) < 1e-9
+    for _ in range(3):
+        q = pin.randomConfiguration(pm)
+        q[:3] = rng.standard_normal(3)
+        d.qpos[:] = qpos_from_pinocchio(sim, robot, q)
+        mujoco.mj_forward(m, d)
+        pin.forwardKinematics(pm, data, q)
+        pin.updateFramePlacements(pm, data)
+        for j in range(1, pm.njoints):
+            b = m.body(pm.names[j] + "_body").id
+            np.testing.assert_allclose(d.xpos[b], data.oMi[j].translation, atol=1e-9)
+            np.testing.assert_allclose(d.xmat[b].reshape(3, 3), data.oMi[j].rotation, atol=1e-9)
+        np.testing.assert_allclose(d.subtree_com[1], pin.centerOfMass(pm, data, q), atol=1e-9)
+        for i, frame in enumerate(robot.sole_frames):
+            M = data.oMf[pm.getFrameId(frame)]
+            centre = M.translation + M.rotation @ np.asarray(robot.sole_offsets[i])
+            g = sim.sole_geoms[i]
+            bottom = d.geom_xpos[g] - d.geom_xmat[g].reshape(3, 3)[:, 2] * SOLE_THICKNESS / 2
+            np.testing.assert_allclose(bottom, centre, atol=1e-9)
+            np.testing.assert_allclose(2 * m.geom_size[g][:2], robot.sole_size, atol=1e-12)
+    # effort limits from the URDF, one servo per actuated joint
+    assert m.nu == len(robot.actuated_joints) and np.all(sim.effort > 0)
+    np.testing.assert_allclose(m.actuator_forcerange[:, 1], sim.effort)
+
+
+def test_standing_posture_stands_for_5_s(robot_sim):
+    robot, sim = robot_sim
+    m = sim.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos_from_pinocchio(sim, robot, robot.standing_q())
+    d.qpos[2] += 1e-4
+    d.ctrl[:] = d.qpos[sim.qpos_adr]
+    mujoco.mj_forward(m, d)
+    z0 = float(d.qpos[2])
+    xy0 = d.qpos[:2].copy()
+    for _ in range(int(5.0 / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+        assert d.qpos[2] > z0 - 0.05  # no fall at any step
+    pairs = {tuple(sorted((int(c.geom1), int(c.geom2)))) for c in d.contact[:d.ncon]}
+    assert pairs == {tuple(sorted((sim.floor_geom, int(g)))) for g in sim.sole_geoms}  # both soles, nothing else
+    assert abs(d.qpos[2] - z0) < 0.01
+    assert np.linalg.norm(d.qpos[:2] - xy0) < 0.03
+    up = d.xmat[1].reshape(3, 3)[:, 2]
+    assert np.degrees(np.arccos(np.clip(up[2], -1, 1))) < 2.0
+    assert np.abs(d.qpos[sim.qpos_adr] - d.ctrl).max() < 0.03
