@@ -1,0 +1,74 @@
+"""simulate: open-loop MuJoCo execution of a Motion; standing completes, a motion that pushes
+the centre of mass past the toes is reported as a fall at the right time."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+import pinocchio as pin  # noqa: E402
+
+from ocp_dance.motion import Motion  # noqa: E402
+from ocp_dance.robots import load_robot  # noqa: E402
+from ocp_dance.robots.leg_ik import solve_legs_trajectory  # noqa: E402
+from ocp_dance.sim.run import simulate  # noqa: E402
+
+
+def motion_of(robot, t, Q):
+    return Motion(t=t, q=Q, joint_names=list(robot.actuated_joints), robot=robot.name,
+                  contact=np.ones((len(t), 2), bool), zmp_ref=np.zeros((len(t), 2)), urdf=robot.urdf,
+                  sole_frames=list(robot.sole_frames), sole_offsets=np.asarray(robot.sole_offsets),
+                  sole_size=np.asarray(robot.sole_size), method="test", stats={})
+
+
+def base_shift(robot, t, shift):
+    """Leg IK of the standing posture with the base moved forward by ``shift`` (N,) [m], the
+    soles held: (N, nq) configurations and the CoM (N, 3)."""
+    q0 = robot.standing_q()
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q0)
+    feet = {}
+    for i, (side, f) in enumerate(zip(("left", "right"), robot.sole_frames)):
+        M = data.oMf[robot.model.getFrameId(f)]
+        feet[side] = pin.SE3(M.rotation, M.translation + M.rotation @ np.asarray(robot.sole_offsets[i]))
+    R0 = pin.Quaternion(q0[3:7]).toRotationMatrix()
+    bases = [pin.SE3(R0, q0[:3] + np.array([dx, 0.0, 0.0])) for dx in shift]
+    Q, infos = solve_legs_trajectory(robot, q0, bases, [feet] * len(t))
+    assert all(i["converged"] for i in infos)
+    com = np.array([pin.centerOfMass(robot.model, data, q) for q in Q])
+    toe = max(M.translation[0] for M in feet.values()) + robot.sole_size[0] / 2
+    return Q, com, toe
+
+
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_standing_completes_without_slip(name):
+    robot = load_robot(name)
+    t = np.arange(0.0, 2.0 + 1e-9, 0.005)
+    rep = simulate(motion_of(robot, t, np.tile(robot.standing_q(), (len(t), 1))), robot)
+    assert rep.completed and rep.fall_t_s is None
+    assert rep.slip_max_m < 1e-3 and rep.spin_max_rad < 1e-2
+    assert rep.tracking_err_max_rad < 0.03 and rep.saturation_fraction == 0.0
+
+
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_com_past_the_toes_is_a_fall_at_the_right_time(name):
+    robot = load_robot(name)
+    t = np.arange(0.0, 3.0 + 1e-9, 0.005)
+    Q, com, toe = base_shift(robot, t, 0.35 * np.clip((t - 1.0) / 1.0, 0.0, 1.0))
+    t_out = t[int(np.argmax(com[:, 0] > toe))]
+    assert com[-1, 0] > toe + 0.1  # far outside the feet
+    rep = simulate(motion_of(robot, t, Q), robot)
+    assert not rep.completed
+    assert t_out < rep.fall_t_s < t_out + 1.2, (t_out, rep.fall_t_s, rep.fall_reason)
+    # the same shift kept inside the feet is no fall
+    Q_in, com_in, _ = base_shift(robot, t, 0.04 * np.clip((t - 1.0) / 1.0, 0.0, 1.0))
+    assert com_in[:, 0].max() < toe - 0.03
+    assert simulate(motion_of(robot, t, Q_in), robot).completed
+
+
+def test_wrong_robot_is_refused():
+    talos, g1 = load_robot("talos"), load_robot("g1")
+    t = np.arange(0.0, 0.1, 0.005)
+    with pytest.raises(ValueError, match="not g1"):
+        simulate(motion_of(talos, t, np.tile(talos.standing_q(), (len(t), 1))), g1)
