@@ -348,6 +348,38 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_simulate(args) -> int:
+    """`simulate MOTION`: open-loop execution in MuJoCo (:func:`ocp_dance.sim.run.simulate`)."""
+    import numpy as np
+
+    from .motion import Motion
+    from .robots.registry import load_robot
+    from .sim.run import simulate
+
+    motion = Motion.load(args.motion)
+    robot = load_robot(motion.robot)
+    if motion.q.shape[1] != robot.nq:
+        from .errors import InputError
+
+        raise InputError(args.motion, "q", f"{robot.nq} columns for {robot.name}, got {motion.q.shape[1]}")
+    rep = simulate(motion, robot)
+    d = rep.as_dict()
+    if args.json:
+        print(json.dumps(d, indent=1, default=json_default))
+        return 0
+    _say(f"{args.motion}: {robot.name}, {rep.duration_s:.2f} s open loop in MuJoCo "
+         f"({rep.real_time_factor:.1f}x real time)")
+    _say("  completed" if rep.completed else f"  FELL at {rep.fall_t_s:.3f} s: {rep.fall_reason}")
+    _say(f"  support slip max   {rep.slip_max_m * 1e3:.1f} mm, spin {np.degrees(rep.spin_max_rad):.2f} deg")
+    if rep.landing_err_max_m is not None:
+        _say(f"  landing err max    {rep.landing_err_max_m * 1e3:.1f} mm ({len(rep.landings)} touch-downs)")
+    if rep.zmp_err_max_m is not None:
+        _say(f"  ZMP vs reference   max {rep.zmp_err_max_m * 1e3:.1f} mm, rms {rep.zmp_err_rms_m * 1e3:.1f} mm")
+    _say(f"  joint tracking     max {rep.tracking_err_max_rad:.3f} rad, rms {rep.tracking_err_rms_rad:.4f} rad")
+    _say(f"  saturation         {100 * rep.saturation_fraction:.1f} % of steps")
+    return 0
+
+
 def cmd_robots(args) -> int:
     from .robots import describe_robots
 
@@ -452,6 +484,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.add_argument("--collision-stride", type=int, default=4, help="self-collision every N samples (default 4)")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("simulate", help="execute a motion.npz open loop in MuJoCo and report falls, slip, tracking")
+    p.add_argument("motion", help="motion.npz")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("bench", help="time the OCP (9 s excerpt and whole dance) against the baseline in one run")
     p.add_argument("problem", nargs="?", default=None, help="problem TOML (default: the embedded synthetic dance)")

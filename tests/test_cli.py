@@ -160,3 +160,30 @@ def test_solve_ocp_short_window(tmp_path, capsys):
     rep = json.loads((tmp_path / "o" / "report.json").read_text())
     assert m.method == "ocp" and rep["success"] and rep["evaluation"]["zmp_margin_min_m"] > 0
     assert rep["evaluation"]["joint_pos_violations"] == 0
+
+
+def test_simulate_a_standing_motion_and_bad_files(tmp_path, capsys):
+    """`simulate` runs a Motion open loop (a standing G1 completes) and prints JSON on
+    --json; a missing or foreign file is one clear line and exit 2."""
+    from ocp_dance.motion import Motion
+    from ocp_dance.robots import load_robot
+
+    robot = load_robot("g1")
+    t = np.arange(0.0, 1.0 + 1e-9, 0.005)
+    m = Motion(t=t, q=np.tile(robot.standing_q(), (len(t), 1)), joint_names=list(robot.actuated_joints),
+               robot=robot.name, contact=np.ones((len(t), 2), bool), zmp_ref=np.zeros((len(t), 2)), urdf=robot.urdf,
+               sole_frames=list(robot.sole_frames), sole_offsets=np.asarray(robot.sole_offsets),
+               sole_size=np.asarray(robot.sole_size), method="test", stats={})
+    path = tmp_path / "motion.npz"
+    m.save(path)
+    code, out, err = run(capsys, "simulate", path, "--json")
+    assert code == 0, err
+    rep = json.loads(out)
+    assert rep["completed"] and rep["fall_t_s"] is None and rep["slip_max_m"] < 1e-3
+    code, out, err = run(capsys, "simulate", path)
+    assert code == 0 and "completed" in out
+    bad = tmp_path / "bad.npz"
+    bad.write_text("not a motion")
+    for p in (tmp_path / "missing.npz", bad):
+        code, out, err = run(capsys, "simulate", p)
+        assert code == 2 and len(err.strip().splitlines()) == 1 and str(p) in err

@@ -90,7 +90,6 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
         ValueError: a joint type the model cannot express.
     """
     import mujoco
-    import pinocchio as pin
 
     pm = robot.model
     spec = mujoco.MjSpec()
@@ -127,9 +126,8 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
             body.add_freejoint(name=pm.names[j])
         else:
             lo, hi = float(pm.lowerPositionLimit[jm.idx_q]), float(pm.upperPositionLimit[jm.idx_q])
-            jt = body.add_joint(name=pm.names[j], type=mujoco.mjtJoint.mjJNT_HINGE, axis=_hinge_axis(jm).tolist(),
-                                range=[lo, hi], limited=mujoco.mjtLimited.mjLIMITED_TRUE, armature=0.01, damping=0.1)
-            del jt
+            body.add_joint(name=pm.names[j], type=mujoco.mjtJoint.mjJNT_HINGE, axis=_hinge_axis(jm).tolist(),
+                           range=[lo, hi], limited=mujoco.mjtLimited.mjLIMITED_TRUE, armature=0.01, damping=0.1)
             names.append(pm.names[j])
             carried = subtree[j] + (total if pm.names[j] in legs else 0.0)
             gains.append(60.0 * 9.81 * max(carried, 0.5) * 0.1)
