@@ -117,6 +117,26 @@ def test_centroidal_momentum_rate(setup):
         np.testing.assert_allclose(twin.h(q, v), data.hg.vector, rtol=0, atol=1e-10)
 
 
+def test_joint_torques_are_pinocchios_rnea(setup):
+    """The twin's joint torques equal Pinocchio's rnea(q, v, a)[6:] (the root's wrench supplied
+    from outside), at random states, on the full model and on a reduced one (legs free, the
+    rest frozen)."""
+    robot, twin = setup
+    for model, tw in ((robot.model, twin),
+                      (None, None)):
+        if model is None:
+            legs = tuple(robot.leg_joints["left"]) + tuple(robot.leg_joints["right"])
+            tw, _, _ = CasadiTwin.reduced(robot.model, legs, robot.standing_q())
+            model = tw.model
+        data = model.createData()
+        fn = tw.joint_torques_fn()
+        for seed in range(N_STATES):
+            q, v, a = random_state(model, seed)
+            ref = pin.rnea(model, data, q, v, a)[6:]
+            np.testing.assert_allclose(np.array(fn(q, v, a)).ravel(), ref, rtol=0,
+                                       atol=1e-9 * max(1.0, np.abs(ref).max()))
+
+
 def test_integrate(setup):
     robot, twin = setup
     model = robot.model

@@ -276,23 +276,62 @@ class CasadiTwin:
             op.append(p0 + ca.mtimes(R0, pJ))
         return oR, op
 
-    def _momentum(self, q, v, a):
-        """World CoM (3,), centroidal momentum (6,) and its time derivative (6,).
-
-        World-frame recursion over the tree (parents before children): body angular velocity
-        ``w`` and acceleration ``dw``, velocity ``vo`` and acceleration ``ao`` of the body-frame
-        origin, all in world axes. With ``c_i`` the body CoM and ``Ic_i = R I R^T`` its world
-        inertia::
-
-            h_lin = sum m c_i',   h_O = sum m c_i x c_i' + Ic_i w_i,   h_ang = h_O - com x h_lin
-            hdot_lin = sum m c_i'',  hdot_O = sum m c_i x c_i'' + Ic_i dw_i + w_i x Ic_i w_i,
-            hdot_ang = hdot_O - com x hdot_lin     (com' x h_lin = 0 since h_lin = M com').
-        """
+    def _joint_torques(self, q, v, a, gravity=(0.0, 0.0, -9.81)):
+        """(nv - 6,) joint torques of Pinocchio's ``rnea(q, v, a)[6:]`` (the root's wrench is
+        supplied from outside: no contact force here), by a backward pass over the same world
+        recursion as :meth:`_momentum`: the subtree of joint j needs the wrench
+        ``sum_i (m_i (c_i'' - g), Ic_i dw_i + w_i x Ic_i w_i)`` about its origin, and the
+        torque is its moment's component along the joint's world axis. Revolute joints only
+        besides the root (the robots of the registry)."""
         model = self.model
-        oR, op = self._oRi, self._opi
+        oR, op = self._forward_kinematics(q)
+        w, dw, vo, ao = self._body_motion(oR, op, v, a)
+        g = ca.DM(list(gravity))
+        nj = model.njoints
+        F = [ca.DM.zeros(3) for _ in range(nj)]   # subtree force, world
+        N = [ca.DM.zeros(3) for _ in range(nj)]   # subtree moment about the world origin
+        for j in range(1, nj):
+            Y = model.inertias[j]
+            m = float(Y.mass)
+            if m == 0.0:
+                continue
+            Rj = oR[j]
+            rc = ca.mtimes(Rj, ca.DM(Y.lever))
+            c = op[j] + rc
+            cddot = ao[j] + ca.cross(dw[j], rc) + ca.cross(w[j], ca.cross(w[j], rc))
+            f = m * (cddot - g)
+            Iloc = ca.DM(Y.inertia)
+            Iw = ca.mtimes(Rj, ca.mtimes(Iloc, ca.mtimes(Rj.T, w[j])))
+            n = ca.mtimes(Rj, ca.mtimes(Iloc, ca.mtimes(Rj.T, dw[j]))) + ca.cross(w[j], Iw)
+            F[j] = F[j] + f
+            N[j] = N[j] + n + ca.cross(c, f)
+        for j in range(nj - 1, 1, -1):  # children after parents: accumulate upwards
+            par = model.parents[j]
+            F[par] = F[par] + F[j]
+            N[par] = N[par] + N[j]
+        tau = []
+        for j in range(2, nj):
+            jt = self._joints[j]
+            if jt.kind != "revolute":
+                raise ValueError(f"joint torques: joint {model.names[j]} is {jt.kind}, only revolute joints are supported")
+            zj = ca.mtimes(oR[j], ca.DM(jt.axis))
+            tau.append(ca.dot(zj, N[j] - ca.cross(op[j], F[j])))
+        return ca.vertcat(*tau)
+
+    def joint_torques_fn(self) -> ca.Function:
+        """``tau(q, v, a)`` (nv - 6,) [N m]: :meth:`_joint_torques` as a Function (built once)."""
+        if getattr(self, "_tau_fn", None) is None:
+            q, v, a = self._q, self._v, self._a
+            self._tau_fn = ca.Function("joint_torques", [q, v, a], [self._joint_torques(q, v, a)],
+                                       ["q", "v", "a"], ["tau"])
+        return self._tau_fn
+
+    def _body_motion(self, oR, op, v, a):
+        """World angular velocity and acceleration of every body and velocity and acceleration
+        of its frame origin (lists over the joints, index 0 the universe)."""
+        model = self.model
         z3 = ca.DM.zeros(3)
         w, dw, vo, ao = [z3], [z3], [z3], [z3]
-        mc, hl, ha, dhl, dha = z3, z3, z3, z3, z3
         for j in range(1, model.njoints):
             jt = self._joints[j]
             par = model.parents[j]
@@ -326,6 +365,28 @@ class CasadiTwin:
             dw.append(dwj)
             vo.append(voj)
             ao.append(aoj)
+        return w, dw, vo, ao
+
+    def _momentum(self, q, v, a):
+        """World CoM (3,), centroidal momentum (6,) and its time derivative (6,).
+
+        World-frame recursion over the tree (parents before children): body angular velocity
+        ``w`` and acceleration ``dw``, velocity ``vo`` and acceleration ``ao`` of the body-frame
+        origin, all in world axes. With ``c_i`` the body CoM and ``Ic_i = R I R^T`` its world
+        inertia::
+
+            h_lin = sum m c_i',   h_O = sum m c_i x c_i' + Ic_i w_i,   h_ang = h_O - com x h_lin
+            hdot_lin = sum m c_i'',  hdot_O = sum m c_i x c_i'' + Ic_i dw_i + w_i x Ic_i w_i,
+            hdot_ang = hdot_O - com x hdot_lin     (com' x h_lin = 0 since h_lin = M com').
+        """
+        model = self.model
+        oR, op = self._oRi, self._opi
+        z3 = ca.DM.zeros(3)
+        w, dw, vo, ao = self._body_motion(oR, op, v, a)
+        mc, hl, ha, dhl, dha = z3, z3, z3, z3, z3
+        for j in range(1, model.njoints):
+            Rj, pj = oR[j], op[j]
+            wj, dwj, voj, aoj = w[j], dw[j], vo[j], ao[j]
             Y = model.inertias[j]
             m = float(Y.mass)
             if m == 0.0:
