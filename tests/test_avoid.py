@@ -123,13 +123,11 @@ def test_bad_shapes(robot):
         avoid_arm_collisions(robot, t, np.zeros((10, len(robot.upper_body_joints))), stride=0)
 
 
-def test_nominal_body_is_the_task_motion_and_moves_the_arms_off_a_swinging_thigh(robot, checker):
-    """nominal_body puts the soles on the task processors' sole trajectories (checked by
-    Pinocchio forward kinematics); a hand held where the standing thigh is clear but the
-    forward-swinging thigh is not is found (and abducted) only against the nominal legs."""
-    import pinocchio as pin
-
-    from ocp_dance.baseline.processors import task_trajectories
+def forward_step_with_hand_before_thigh(robot):
+    """2 s: a 35 cm right STEP forward (the task sequence, its leg-IK nominal ``Q``) and an
+    upper body ``u`` with the right hand held in front of the right thigh: clear of the
+    standing thigh (12 mm), in the way of the thigh swinging forward (-32 mm on the nominal).
+    Returns ``(seq, t, Q, u)``."""
     from ocp_dance.ocp.problem import nominal_body
     from ocp_dance.tasks.model import Stand, Step, TaskSequence
 
@@ -138,7 +136,22 @@ def test_nominal_body_is_the_task_motion_and_moves_the_arms_off_a_swinging_thigh
                                      Stand(1.3, 2.0)],
                        {"left_sole": [0, fy, 0], "right_sole": [0, -fy, 0], "waist_height": robot.execution.h_w})
     t = np.arange(0.0, 2.0, 1 / FS)
-    Q = nominal_body(robot, seq, t)
+    u = np.tile(robot.standing_q()[robot.upper_body_q], (len(t), 1))
+    ubj = list(robot.upper_body_joints)
+    for j, val in (("arm_right_1_joint", 0.5), ("arm_right_2_joint", -0.1), ("arm_right_4_joint", -0.3)):
+        u[:, ubj.index(j)] = val
+    return seq, t, nominal_body(robot, seq, t), u
+
+
+def test_nominal_body_is_the_task_motion_and_moves_the_arms_off_a_swinging_thigh(robot, checker):
+    """nominal_body puts the soles on the task processors' sole trajectories (checked by
+    Pinocchio forward kinematics); a hand held where the standing thigh is clear but the
+    forward-swinging thigh is not is found (and abducted) only against the nominal legs."""
+    import pinocchio as pin
+
+    from ocp_dance.baseline.processors import task_trajectories
+
+    seq, t, Q, u = forward_step_with_hand_before_thigh(robot)
     tt = task_trajectories(seq, robot.execution, t)
     data = robot.model.createData()
     for k in range(0, len(t), 20):
@@ -147,12 +160,6 @@ def test_nominal_body_is_the_task_motion_and_moves_the_arms_off_a_swinging_thigh
             M = data.oMf[robot.model.getFrameId(robot.sole_frames[i])]
             p = M.translation + M.rotation @ np.asarray(robot.sole_offsets[i])
             np.testing.assert_allclose(p, tt.sole_pos[side][k], atol=1e-6)
-    # the right hand held in front of the right thigh: clear of the standing thigh (12 mm),
-    # in the way of the thigh swinging forward (-32 mm on the nominal)
-    u = np.tile(robot.standing_q()[robot.upper_body_q], (len(t), 1))
-    ubj = list(robot.upper_body_joints)
-    for j, val in (("arm_right_1_joint", 0.5), ("arm_right_2_joint", -0.1), ("arm_right_4_joint", -0.3)):
-        u[:, ubj.index(j)] = val
     _, rep_std = avoid_arm_collisions(robot, t, u, checker=checker)
     out, rep_nom = avoid_arm_collisions(robot, t, u, checker=checker, body_q=Q)
     assert len(rep_std.sides["right"].frames_before) == 0  # the standing legs hide it
@@ -189,19 +196,8 @@ def test_leg_margin_keeps_more_room_to_the_legs_only(robot, checker):
     """leg_margin asks more clearance between an arm and a leg than ``margin`` elsewhere: the
     hand in front of the thigh ends 4 cm from the moving legs, while the arm's standing 12 mm
     to the torso (above ``margin``) is left as it is."""
-    from ocp_dance.ocp.problem import nominal_body
-    from ocp_dance.tasks.model import Stand, Step, TaskSequence
-
-    fy = robot.foot_y
-    seq = TaskSequence("test", 200, [Stand(0.0, 0.5), Step("right", 0.5, 1.3, [0.35, -2 * fy], 0.0, 0.0),
-                                     Stand(1.3, 2.0)],
-                       {"left_sole": [0, fy, 0], "right_sole": [0, -fy, 0], "waist_height": robot.execution.h_w})
-    t = np.arange(0.0, 2.0, 1 / FS)
-    Q = nominal_body(robot, seq, t)
-    u = np.tile(robot.standing_q()[robot.upper_body_q], (len(t), 1))
+    _, t, Q, u = forward_step_with_hand_before_thigh(robot)
     ubj = list(robot.upper_body_joints)
-    for j, val in (("arm_right_1_joint", 0.5), ("arm_right_2_joint", -0.1), ("arm_right_4_joint", -0.3)):
-        u[:, ubj.index(j)] = val
     out, rep = avoid_arm_collisions(robot, t, u, leg_margin=0.04, checker=checker, body_q=Q)
     assert rep.ok
     geom = checker.geom
