@@ -298,6 +298,14 @@ def test_support_acceleration_is_the_baumgarte_of_the_sole_error(talos):
         np.testing.assert_allclose(np.asarray(out[f"sole_acc_{tag}"]).ravel(), ref, atol=2e-5 * (1 + np.abs(ref).max()))
 
 
+def knot_pair(P, k: int):
+    """A transcription of P without the collision group, and copies of its nominal guess at
+    knots k and k+1: ``(nlp, z0, z1, h)``."""
+    nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)
+    Z = nlp.x0.reshape(P.n_knots, -1)
+    return nlp, Z[k].copy(), Z[k + 1].copy(), float(nlp.h[k])
+
+
 def test_interval_gaps_are_the_interpolants_true_end_velocity_and_acceleration(step_problem):
     """The integration group's velocity and root-acceleration rows vanish exactly when v_k+1
     and a_k+1 are the velocity and acceleration of the interpolant q(s) = integrate(q_k, d(s))
@@ -305,14 +313,12 @@ def test_interval_gaps_are_the_interpolants_true_end_velocity_and_acceleration(s
     the local twist and its rate, not d'(h), d''(h), which on SE(3) would leave a velocity kink
     and an acceleration jump at every knot while the waist turns)."""
     P = step_problem
-    nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)
+    k = 10
+    nlp, z0, z1, h = knot_pair(P, k)
     model = nlp.twin.model
     fr = nlp.tv_free
     nvf = len(fr)
     rng = np.random.default_rng(7)
-    k, h = 10, float(nlp.h[10])
-    Z = nlp.x0.reshape(P.n_knots, -1)
-    z0, z1 = Z[k].copy(), Z[k + 1].copy()
     sl_dq, sl_v, sl_a, sl_j = (nlp.x_blocks[n][0] for n in ("dq", "v", "a", "j"))
     z0[sl_v] = rng.standard_normal(nvf)
     z0[sl_v][3:6] *= 3.0  # a fast waist turn
@@ -349,15 +355,13 @@ def test_midpoint_zmp_rows_are_the_interpolants_zmp(step_problem):
     from ocp_dance.zmp import zmp_from_accelerations
 
     P = step_problem
-    nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)
+    k = 20
+    nlp, z0, z1, h = knot_pair(P, k)
     model = nlp.twin.model
     data = model.createData()
     fr = nlp.tv_free
     nvf = len(fr)
     rng = np.random.default_rng(3)
-    k, h = 20, float(nlp.h[20])
-    Z = nlp.x0.reshape(P.n_knots, -1)
-    z0, z1 = Z[k].copy(), Z[k + 1].copy()
     sl_dq, sl_v, sl_a, sl_j, sl_s = (nlp.x_blocks[n][0] for n in ("dq", "v", "a", "j", "s"))
     z0[sl_dq] = 0.05 * rng.standard_normal(nvf)
     z0[sl_v] = 0.5 * rng.standard_normal(nvf)

@@ -134,9 +134,10 @@ def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, wi
 def guess_from_motion(nlp, motion) -> np.ndarray:
     """(n_x,) initial guess of a window from a Motion (e.g. the baseline's): at each knot the
     free joints' offsets from the nominal (the Motion interpolated on the manifold),
-    velocities and accelerations (central differences at its samples, interpolated); forces, stance poses and the root's
-    acceleration increments as in the nominal guess (the weight shared by the loaded feet, the
-    plan's stances, zero). Clipped into the bounds.
+    velocities and accelerations (the evaluator's differences on the manifold,
+    :func:`~ocp_dance.zmp.finite_difference_derivatives`, at its samples, interpolated);
+    forces, stance poses and the root's acceleration increments as in the nominal guess (the
+    weight shared by the loaded feet, the plan's stances, zero). Clipped into the bounds.
 
     Raises:
         ValueError: the Motion is of another robot or does not cover the window.
@@ -157,27 +158,22 @@ def guess_from_motion(nlp, motion) -> np.ndarray:
     Z = nlp.x0.reshape(K, nz).T.copy()
     tt, Q = np.asarray(motion.t, float), np.asarray(motion.q, float)
 
-    def at(t):
-        """(q, v, a) of the twin at t: q interpolated on the manifold between the two samples
-        around t, v and a from central differences at those samples, interpolated linearly."""
-        t = min(max(t, tt[0]), tt[-1])
-        i = int(np.clip(np.searchsorted(tt, t) - 1, 1, len(tt) - 3))
-        w = (t - tt[i]) / (tt[i + 1] - tt[i])
-        q = pin.interpolate(fullm, Q[i], Q[i + 1], float(np.clip(w, 0.0, 1.0)))[nlp.q_idx]
-        va = []
-        for j in (i, i + 1):
-            qm, q0, qp = (Q[j + o][nlp.q_idx] for o in (-1, 0, 1))
-            hm, hp = tt[j] - tt[j - 1], tt[j + 1] - tt[j]
-            dm, dp = pin.difference(model, q0, qm), pin.difference(model, q0, qp)
-            va.append(((dp - dm) / (hm + hp), 2 * (dp / hp + dm / hm) / (hm + hp)))
-        return q, (1 - w) * va[0][0] + w * va[1][0], (1 - w) * va[0][1] + w * va[1][1]
+    # the Motion's samples over the window (one beyond each end), their velocities and
+    # accelerations by the evaluator's differences on the manifold
+    from ..zmp import finite_difference_derivatives
 
+    lo = max(int(np.searchsorted(tt, t0)) - 2, 0)
+    hi = min(int(np.searchsorted(tt, t1)) + 2, len(tt))
+    ts, Qs = tt[lo:hi], Q[lo:hi]
+    V, A = finite_difference_derivatives(fullm, Qs, float(ts[1] - ts[0]))
     sl = {n: nlp.x_blocks[n][0] for n in ("dq", "v", "a")}
     for k, t in enumerate(P.knots):
-        q, v, a = at(t)
+        i = int(np.clip(np.searchsorted(ts, t) - 1, 0, len(ts) - 2))
+        w = float(np.clip((t - ts[i]) / (ts[i + 1] - ts[i]), 0.0, 1.0))
+        q = pin.interpolate(fullm, Qs[i], Qs[i + 1], w)[nlp.q_idx]
         Z[sl["dq"], k] = pin.difference(model, nlp.q_nom[:, k], q)[fr]
-        Z[sl["v"], k] = v[fr]
-        Z[sl["a"], k] = a[fr]
+        Z[sl["v"], k] = ((1 - w) * V[i] + w * V[i + 1])[nlp.v_idx][fr]
+        Z[sl["a"], k] = ((1 - w) * A[i] + w * A[i + 1])[nlp.v_idx][fr]
     return np.clip(Z.T.reshape(-1), nlp.lbx, nlp.ubx)
 
 

@@ -91,15 +91,11 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
         d.qvel[sim.dof_adr] = v0[jv]
     mujoco.mj_forward(m, d)
 
-    # the plan's sole poses and base heights at the reference samples
+    # the plan's planar sole poses at the reference samples (the evaluator's definitions)
+    from ..evaluate import planar_pose
+
     data = pm.createData()
-    plan_sole = np.zeros((len(t_ref), 2, 3))
-    for k, q in enumerate(Q):
-        pin.framesForwardKinematics(pm, data, q)
-        for i, f in enumerate(robot.sole_frames):
-            M = data.oMf[pm.getFrameId(f)]
-            c = M.translation + M.rotation @ np.asarray(robot.sole_offsets[i])
-            plan_sole[k, i] = [c[0], c[1], np.arctan2(M.rotation[1, 0], M.rotation[0, 0])]
+    plan_sole = np.array([[planar_pose(robot.sole_placement(q, side, data)) for side in ("left", "right")] for q in Q])
     C = np.asarray(motion.contact, bool)
     sole_set = {int(g) for g in sim.sole_geoms}
     n = int(round((t_ref[-1] - t_ref[0]) / dt))
