@@ -49,6 +49,16 @@ def test_standing_completes_without_slip(name):
     assert rep.completed and rep.fall_t_s is None
     assert rep.slip_max_m < 1e-3 and rep.spin_max_rad < 1e-2
     assert rep.tracking_err_max_rad < 0.03 and rep.saturation_fraction == 0.0
+    # the series: every 10 ms; the measured ZMP (contact forces' CoP) between the two soles,
+    # which do not move
+    ser = rep.series
+    assert len(ser["t"]) == 201 and np.allclose(np.diff(ser["t"]), 0.01)
+    assert ser["zmp"].shape == (201, 2) and ser["sole"].shape == (201, 2, 3) and ser["base"].shape == (201, 3)
+    lo = ser["sole"][0, :, :2].min(axis=0) - robot.sole_size / 2
+    hi = ser["sole"][0, :, :2].max(axis=0) + robot.sole_size / 2
+    assert np.all(ser["zmp"][1:] > lo) and np.all(ser["zmp"][1:] < hi)  # (no contact force yet at the first step)
+    assert np.ptp(ser["sole"], axis=0).max() < 1e-3
+    assert "series" not in rep.as_dict() and "series" in rep.as_dict(series=True)
 
 
 @pytest.mark.parametrize("name", ["talos", "g1"])

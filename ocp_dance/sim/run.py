@@ -49,9 +49,16 @@ class SimReport:
     saturation_fraction: float
     real_time_factor: float
     landings: list = field(default_factory=list)
+    #: time series sampled every ``series_dt`` of simulated time: ``t`` (n,), measured ``zmp``
+    #: (n, 2; NaN without floor contact), ``zmp_ref`` (n, 2), ``base`` position (n, 3) and the
+    #: soles' planar poses ``sole`` (n, 2, 3: x, y, yaw; left, right).
+    series: dict = field(default_factory=dict, repr=False)
 
-    def as_dict(self) -> dict:
-        return dict(vars(self))
+    def as_dict(self, series: bool = False) -> dict:
+        d = dict(vars(self))
+        if not series:
+            d.pop("series")
+        return d
 
 
 def _sole_pose(d, sim: SimModel, i: int) -> np.ndarray:
@@ -62,7 +69,8 @@ def _sole_pose(d, sim: SimModel, i: int) -> np.ndarray:
     return np.array([p[0], p[1], np.arctan2(R[1, 0], R[0, 0])])
 
 
-def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FALL_HEIGHT) -> SimReport:
+def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FALL_HEIGHT,
+             series_dt: float = 0.01) -> SimReport:
     """Execute ``motion`` (a :class:`~ocp_dance.motion.Motion` of ``robot``) open loop.
 
     Raises:
@@ -105,6 +113,8 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
     landings = []
     zerr, terr, sat = [], [], 0
     force6 = np.zeros(6)
+    every = max(1, int(round(series_dt / dt)))
+    ser = {"t": [], "zmp": [], "zmp_ref": [], "base": [], "sole": []}
     wall = time.perf_counter()
     for s in range(n + 1):
         t = t_ref[0] + s * dt
@@ -134,8 +144,15 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
             mom += con.pos[:2] * f_world[2]
         if fall_t is None and d.qpos[2] < fall_height * Q[kn][2]:
             fall_t, reason = t + dt, f"base at {d.qpos[2]:.3f} m, below {fall_height:g} of the planned {Q[kn][2]:.3f} m"
-        if fz > 1e-6 and motion.zmp_ref is not None and np.all(np.isfinite(motion.zmp_ref[kn])):
-            zerr.append(float(np.linalg.norm(mom / fz - motion.zmp_ref[kn])))
+        zref = motion.zmp_ref[kn] if motion.zmp_ref is not None else np.full(2, np.nan)
+        if fz > 1e-6 and np.all(np.isfinite(zref)):
+            zerr.append(float(np.linalg.norm(mom / fz - zref)))
+        if s % every == 0:
+            ser["t"].append(t + dt)
+            ser["zmp"].append(mom / fz if fz > 1e-6 else np.full(2, np.nan))
+            ser["zmp_ref"].append(np.asarray(zref, float))
+            ser["base"].append(d.qpos[0:3].copy())
+            ser["sole"].append([_sole_pose(d, sim, 0), _sole_pose(d, sim, 1)])
         # slip and spin per contact interval; landing error at touch-down
         for i in range(2):
             if C[kn, i]:
@@ -162,4 +179,4 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
         zmp_err_max_m=max(zerr) if zerr else None, zmp_err_rms_m=float(np.sqrt(np.mean(np.square(zerr)))) if zerr else None,
         tracking_err_max_rad=float(T.max()), tracking_err_rms_rad=float(np.sqrt(np.mean(T ** 2))),
         saturation_fraction=sat / max(len(terr), 1), real_time_factor=float(dur / wall) if wall > 0 else float("inf"),
-        landings=landings)
+        landings=landings, series={k: np.asarray(v, float) for k, v in ser.items()})
