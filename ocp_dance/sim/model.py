@@ -12,7 +12,11 @@ joint's body, as Pinocchio does) are taken from ``robot.model``, not re-parsed:
   its bottom face on the sole plane: the soles are the only geometries that collide, and only
   with the floor;
 * one position servo per actuated joint (``kp``, ``kd`` per joint: default proportional to the
-  mass the joint carries), its force limited to the URDF effort limit.
+  mass the joint carries), its force limited to the URDF effort limit;
+* MuJoCo's friction is soft: a loaded sole creeps a few millimetres per support phase under
+  tangential load. The no-slip post-processing (``NOSLIP_ITERATIONS``) removes that numerical
+  creep, so the slip reported is the friction cone's, not the solver's (measured on the G1
+  default dance: the worst support phase slipped 6.3 mm without it, 3.7 mm with it).
 
 >>> from ocp_dance.robots import load_robot
 >>> sim = build_model(load_robot("talos"))  # doctest: +SKIP
@@ -27,6 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["SimModel", "SOLE_THICKNESS", "build_model", "qpos_from_pinocchio"]
+
+#: MuJoCo's no-slip solver iterations (see the module docstring).
+NOSLIP_ITERATIONS = 20
 
 #: [m] thickness of the sole boxes (their bottom face is the sole plane).
 SOLE_THICKNESS = 0.01
@@ -96,6 +103,7 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
     spec.compiler.degree = False  # joint ranges in radians (MJCF's default is degrees)
     spec.option.timestep = float(timestep)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.noslip_iterations = NOSLIP_ITERATIONS
     floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05])
     floor.contype, floor.conaffinity = 1, 2
     floor.friction = [1.0, 0.02, 0.001]

@@ -1,19 +1,25 @@
 """Open-loop execution of a Motion in MuJoCo (:func:`simulate`).
 
 The robot starts at the Motion's first pose (and its velocity, by a forward difference of
-the first two samples) and its position servos track the Motion's joint angles, linearly
-interpolated to the simulation step. Reported (:class:`SimReport`):
+the first two samples). Its position servos track the Motion's joint angles and velocities
+(linearly interpolated to the simulation step; MuJoCo's position actuator damps the joint's
+own velocity, so the target is offset by ``kv / kp * qdot_ref``), with the Motion's
+feed-forward torques (``feedforward``: inverse dynamics with the contact forces distributed
+over the soles, :mod:`ocp_dance.sim.feedforward`) added as a target offset ``tau / kp``. The
+actuators' force limits apply to the total. Nothing measured is fed back: this is open loop.
+Reported (:class:`SimReport`):
 
 * ``completed``, or ``fall_t_s``: the first time the base is lower than ``fall_height`` times
   its planned height, or anything but a sole touches the floor;
 * per foot and contact interval of the Motion (``motion.contact``), the sole's horizontal
-  slip and spin (yaw change) from its pose at the interval start;
+  slip and spin (yaw change) from its pose when it first carries load (touch-down may come
+  later than planned; a foot descending in the air is not slipping);
 * at every touch-down, the landing position error of the sole against the plan (the
   reference pose's sole, by Pinocchio forward kinematics);
 * the ZMP measured from the floor contact forces (their centre of pressure) against the
   Motion's ``zmp_ref``;
-* joint tracking error, the fraction of steps with an actuator at its force limit, and the
-  real-time factor.
+* joint tracking error, the fraction of steps with an actuator at its force limit (and per
+  joint), and the real-time factor.
 """
 
 from __future__ import annotations
@@ -29,6 +35,8 @@ __all__ = ["SimReport", "simulate"]
 
 #: the base is fallen below this fraction of its planned height.
 FALL_HEIGHT = 0.6
+#: a sole carries load (has touched down) when its floor force exceeds this fraction of the weight.
+LOAD_FRACTION = 0.05
 
 
 @dataclass
@@ -49,6 +57,12 @@ class SimReport:
     saturation_fraction: float
     real_time_factor: float
     landings: list = field(default_factory=list)
+    #: per foot and planned contact interval: foot, t0_s (planned start), loaded_t_s (the first
+    #: step with the sole carrying LOAD_FRACTION of the weight; None if never), t1_s, landing
+    #: (the interval follows a swing), slip_m, spin_rad (the worst, from the loaded pose).
+    contacts: list = field(default_factory=list)
+    #: per actuated joint that ever saturated: the fraction of steps at its force limit.
+    saturated_joints: dict = field(default_factory=dict)
     #: time series sampled every ``series_dt`` of simulated time: ``t`` (n,), measured ``zmp``
     #: (n, 2; NaN without floor contact), ``zmp_ref`` (n, 2), ``base`` position (n, 3) and the
     #: soles' planar poses ``sole`` (n, 2, 3: x, y, yaw; left, right).
@@ -70,7 +84,7 @@ def _sole_pose(d, sim: SimModel, i: int) -> np.ndarray:
 
 
 def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FALL_HEIGHT,
-             series_dt: float = 0.01) -> SimReport:
+             series_dt: float = 0.01, feedforward: bool = True) -> SimReport:
     """Execute ``motion`` (a :class:`~ocp_dance.motion.Motion` of ``robot``) open loop.
 
     Raises:
@@ -89,6 +103,18 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
     pm = robot.model
     jq = np.array([pm.joints[pm.getJointId(n)].idx_q for n in sim.joint_names])
     ref_joints = Q[:, jq]
+    # The servo is PD on the position and the velocity error: MuJoCo's position actuator damps
+    # the joint's own velocity (-kv qdot), so its target is offset by (kv / kp) qdot_ref.
+    ref_vel = np.gradient(ref_joints, t_ref, axis=0) if len(t_ref) > 1 else np.zeros_like(ref_joints)
+    lead = sim.kd / sim.kp
+    if feedforward and len(t_ref) >= 3:
+        from .feedforward import feedforward_torques
+
+        tau_ff, _ = feedforward_torques(motion, robot)
+        jv = np.array([pm.joints[pm.getJointId(n)].idx_v - 6 for n in sim.joint_names])
+        ff = tau_ff[:, jv] / sim.kp  # the torque as a servo target offset
+    else:
+        ff = np.zeros_like(ref_joints)
     d.qpos[:] = qpos_from_pinocchio(sim, robot, Q[0])
     if len(t_ref) > 1:
         v0 = pin.difference(pm, Q[0], Q[1]) / (t_ref[1] - t_ref[0])
@@ -112,6 +138,10 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
     start = [None, None]
     landings = []
     zerr, terr, sat = [], [], 0
+    sat_j = np.zeros(len(sim.joint_names))
+    contacts = []
+    cur = [None, None]  # the open contact-interval record per foot
+    load = LOAD_FRACTION * float(np.sum(m.body_mass)) * 9.81
     force6 = np.zeros(6)
     every = max(1, int(round(series_dt / dt)))
     ser = {"t": [], "zmp": [], "zmp_ref": [], "base": [], "sole": []}
@@ -123,13 +153,17 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
         w = min(max(w, 0.0), 1.0)
         ref = (1 - w) * ref_joints[k] + w * ref_joints[k + 1] if len(t_ref) > 1 else ref_joints[0]
         kn = k + (1 if w > 0.5 else 0)  # nearest reference sample
-        d.ctrl[:] = ref
+        vref = (1 - w) * ref_vel[k] + w * ref_vel[k + 1] if len(t_ref) > 1 else ref_vel[0]
+        fk = (1 - w) * ff[k] + w * ff[k + 1] if len(t_ref) > 1 else ff[0]
+        d.ctrl[:] = ref + lead * vref + fk
         mujoco.mj_step(m, d)
         terr.append(np.abs(d.qpos[sim.qpos_adr] - ref))
-        if np.any(np.abs(d.actuator_force) >= 0.999 * sim.effort):
+        at_limit = np.abs(d.actuator_force) >= 0.999 * sim.effort
+        sat_j += at_limit
+        if np.any(at_limit):
             sat += 1
         # contacts: anything but a sole on the floor is a fall; the soles' centre of pressure
-        fz, mom = 0.0, np.zeros(2)
+        fz, mom, fz_sole = 0.0, np.zeros(2), np.zeros(2)
         for c in range(d.ncon):
             con = d.contact[c]
             g1, g2 = int(con.geom1), int(con.geom2)
@@ -142,6 +176,8 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
             f_world = con.frame.reshape(3, 3).T @ force6[:3]
             fz += f_world[2]
             mom += con.pos[:2] * f_world[2]
+            if other in sole_set:
+                fz_sole[sim.sole_geoms.tolist().index(other)] += f_world[2]
         if fall_t is None and d.qpos[2] < fall_height * Q[kn][2]:
             fall_t, reason = t + dt, f"base at {d.qpos[2]:.3f} m, below {fall_height:g} of the planned {Q[kn][2]:.3f} m"
         zref = motion.zmp_ref[kn] if motion.zmp_ref is not None else np.full(2, np.nan)
@@ -153,20 +189,33 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
             ser["zmp_ref"].append(np.asarray(zref, float))
             ser["base"].append(d.qpos[0:3].copy())
             ser["sole"].append([_sole_pose(d, sim, 0), _sole_pose(d, sim, 1)])
-        # slip and spin per contact interval; landing error at touch-down
+        # slip and spin per contact interval, from the sole's pose when it first carries load
+        # (touch-down, which may come after the planned contact start); the landing error there
         for i in range(2):
-            if C[kn, i]:
-                pose = _sole_pose(d, sim, i)
-                if start[i] is None:
-                    start[i] = pose
-                    if kn > 0 and not C[kn - 1, i]:
-                        err = float(np.linalg.norm(pose[:2] - plan_sole[kn, i, :2]))
-                        landings.append({"foot": ("left", "right")[i], "t_s": float(t_ref[kn]), "err_m": err})
-                else:
-                    slip = max(slip, float(np.linalg.norm(pose[:2] - start[i][:2])))
-                    spin = max(spin, abs(float(np.angle(np.exp(1j * (pose[2] - start[i][2]))))))
-            else:
-                start[i] = None
+            if not C[kn, i]:
+                start[i], cur[i] = None, None
+                continue
+            if cur[i] is None:  # a planned contact interval begins
+                cur[i] = {"foot": ("left", "right")[i], "t0_s": float(t_ref[kn]), "loaded_t_s": None,
+                          "t1_s": float(t), "slip_m": 0.0, "spin_rad": 0.0,
+                          "landing": bool(kn > 0 and not C[kn - 1, i])}
+                contacts.append(cur[i])
+            cur[i]["t1_s"] = float(t)
+            pose = _sole_pose(d, sim, i)
+            if start[i] is None:
+                if fz_sole[i] < load:
+                    continue
+                start[i] = pose
+                cur[i]["loaded_t_s"] = float(t)
+                if cur[i]["landing"]:
+                    err = float(np.linalg.norm(pose[:2] - plan_sole[kn, i, :2]))
+                    landings.append({"foot": ("left", "right")[i], "t_s": cur[i]["t0_s"], "touchdown_t_s": float(t),
+                                     "err_m": err})
+                continue
+            sl = float(np.linalg.norm(pose[:2] - start[i][:2]))
+            sp = abs(float(np.angle(np.exp(1j * (pose[2] - start[i][2])))))
+            slip, spin = max(slip, sl), max(spin, sp)
+            cur[i]["slip_m"], cur[i]["spin_rad"] = max(cur[i]["slip_m"], sl), max(cur[i]["spin_rad"], sp)
         if fall_t is not None:
             break
     wall = time.perf_counter() - wall
@@ -179,4 +228,6 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
         zmp_err_max_m=max(zerr) if zerr else None, zmp_err_rms_m=float(np.sqrt(np.mean(np.square(zerr)))) if zerr else None,
         tracking_err_max_rad=float(T.max()), tracking_err_rms_rad=float(np.sqrt(np.mean(T ** 2))),
         saturation_fraction=sat / max(len(terr), 1), real_time_factor=float(dur / wall) if wall > 0 else float("inf"),
-        landings=landings, series={k: np.asarray(v, float) for k, v in ser.items()})
+        landings=landings, contacts=contacts,
+        saturated_joints={n: float(c / max(len(terr), 1)) for n, c in zip(sim.joint_names, sat_j) if c > 0},
+        series={k: np.asarray(v, float) for k, v in ser.items()})

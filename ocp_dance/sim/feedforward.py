@@ -1,0 +1,111 @@
+"""Feed-forward joint torques of a Motion: inverse dynamics with the contact forces distributed.
+
+A position servo alone must lag its reference to produce any torque (``tau / kp``), and the
+legs carry the whole robot: the support hip of Talos needs over 100 N m in single support,
+which even a stiff servo only gives after a deflection that tilts the body by about a degree.
+Real humanoid joint controllers add the reference's torque as a feed-forward. Any Motion (from
+either method) gets the same one here, computed from the Motion alone:
+
+1. ``v``, ``a`` by the evaluator's finite differences on the manifold
+   (:func:`ocp_dance.zmp.finite_difference_derivatives`), ``tau_full = rnea(q, v, a)``;
+2. at every sample, the forces ``f`` at the four corners of each sole in contact solve the QP
+   ``min w |J_b^T f - tau_b|^2 + |tau_j / effort|^2 + eps |f|^2`` subject to the linearised
+   friction cone (``|f_x|, |f_y| <= mu f_z / sqrt(2)``, ``f_z >= 0``), where ``J_b^T f = tau_b``
+   (the root's six rows) is the Newton-Euler equation of the whole body (soft, so that a
+   Motion whose ZMP leaves its support still gets the nearest forces) and
+   ``tau_j = tau_full[6:] - J_j^T f`` are the joint torques;
+3. the feed-forward is ``tau_j``.
+
+The QP is solved as a non-negative least-squares problem in the coefficients of the cone's
+edge rays (scipy's exact active-set NNLS). proxsuite's dense solver, tried first, reported
+this always-feasible problem primal infeasible at about 0.1 % of the samples of a dance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["feedforward_torques"]
+
+#: weight of the Newton-Euler rows against the effort-normalised joint torques.
+W_NEWTON_EULER = 1e5
+#: regularisation of the corner forces [1/N^2].
+EPS_FORCE = 1e-8
+
+
+def _sole_corner_jacobians(robot, q, data, side: int, pin) -> np.ndarray:
+    """(12, nv) stacked world-frame Jacobians of the four bottom corners of sole ``side``."""
+    model = robot.model
+    fid = robot.sole_frame_ids[side]
+    J6 = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+    M = data.oMf[fid]
+    L, W = (float(x) for x in robot.sole_size)
+    off = np.asarray(robot.sole_offsets[side], float)
+    rows = []
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            r = M.rotation @ (off + [sx * L / 2, sy * W / 2, 0.0])
+            rows.append(J6[:3] - pin.skew(r) @ J6[3:])
+    return np.vstack(rows)
+
+
+def _rays(c: float, n: int) -> np.ndarray:
+    """(3 n, 4 n) the four edge rays (+-c, +-c, 1) of the linearised friction cone of each of n
+    corner forces: every force in the cone is a non-negative combination of them."""
+    E = np.array([[sx * c, sy * c, 1.0] for sx in (-1, 1) for sy in (-1, 1)]).T
+    return np.kron(np.eye(n), E)
+
+
+def _distribute(Jb, Jj, tau_full, effort, c, scale) -> np.ndarray:
+    """Corner forces [N] (3 n,) of one sample: the QP of the module docstring as a
+    non-negative least-squares problem in the cone rays' coefficients (exact, active set)."""
+    from scipy.optimize import nnls
+
+    n = Jb.shape[1] // 3
+    G = _rays(c, n) * scale  # coefficients in units of the weight
+    rows = np.vstack([np.sqrt(W_NEWTON_EULER) * Jb @ G / scale, (Jj @ G) / effort[:, None],
+                      np.sqrt(EPS_FORCE) * scale * np.eye(G.shape[1])])
+    rhs = np.concatenate([np.sqrt(W_NEWTON_EULER) * tau_full[:6] / scale, tau_full[6:] / effort, np.zeros(G.shape[1])])
+    lam, _ = nnls(rows, rhs, maxiter=50 * G.shape[1])
+    return G @ lam
+
+
+def feedforward_torques(motion, robot, mu: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """Feed-forward torques of ``motion`` (see the module docstring).
+
+    Returns:
+        tau: (N, nv - 6) [N m] joint torques in the model's velocity order (the actuated joints).
+        residual: (N,) [N, N m] norm of the Newton-Euler residual ``J_b^T f - tau_b``: zero
+            when the contacts can produce the Motion's centroidal dynamics.
+    """
+    import pinocchio as pin
+    from ..zmp import finite_difference_derivatives
+
+    model = robot.model
+    data = model.createData()
+    Q = np.asarray(motion.q, float)
+    t = np.asarray(motion.t, float)
+    dt = float(np.median(np.diff(t)))
+    V, A = finite_difference_derivatives(model, Q, dt)
+    C = np.asarray(motion.contact, bool)
+    nv = model.nv
+    effort = np.maximum(np.asarray(model.effortLimit[6:], float), 1.0)
+    c = mu / np.sqrt(2.0)
+    scale = float(sum(I.mass for I in model.inertias)) * 9.81  # forces in units of the weight
+    tau = np.zeros((len(t), nv - 6))
+    res = np.zeros(len(t))
+    for k in range(len(t)):
+        tau_full = pin.rnea(model, data, Q[k], V[k], A[k])
+        sides = [i for i in range(2) if C[k, i]]
+        if not sides:
+            tau[k] = tau_full[6:]
+            res[k] = float(np.linalg.norm(tau_full[:6]))
+            continue
+        pin.computeJointJacobians(model, data, Q[k])
+        pin.updateFramePlacements(model, data)
+        J = np.vstack([_sole_corner_jacobians(robot, Q[k], data, i, pin) for i in sides])  # (12 n, nv)
+        Jb, Jj = J[:, :6].T, J[:, 6:].T  # the root's and the joints' generalized force of f: J^T f
+        f = _distribute(Jb, Jj, tau_full, effort, c, scale)
+        tau[k] = tau_full[6:] - Jj @ f
+        res[k] = float(np.linalg.norm(Jb @ f - tau_full[:6]))
+    return tau, res
