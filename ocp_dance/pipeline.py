@@ -29,6 +29,9 @@ from .tasks.model import TaskSequence
 UPPER_BODY_CUTOFF_HZ = 6.0
 #: [m] clearance kept between the retargeted arms and the nominal legs (see prepare).
 ARM_LEG_MARGIN = 0.04
+#: fraction of each upper-body effort limit left for the base's accelerations (the retargeted
+#: upper body's own inverse-dynamics torques stay below 70 % of the limits).
+UPPER_BODY_TORQUE_MARGIN = 0.3
 
 
 def lowpass_joint_angles(q: np.ndarray, rate_hz: float, cutoff_hz: float) -> np.ndarray:
@@ -126,6 +129,11 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     ub = retarget_upper_body(cap, robot, problem.markers)
     ub_q = lowpass_joint_angles(ub.q, cap.rate_hz, float(cutoff))
     ut, uq = _blend_lead(robot, ub.t + float(lead_s), ub_q, float(lead_s), max(x.tf for x in seq.tasks), robot.execution.dt)
+    # inside the joints' torque limits (a servo asked for more sags, and a sagging arm upsets
+    # the balance: Talos's shoulders cannot hold a dancer's raised arms)
+    from .retarget.torque import limit_upper_body_torque
+
+    uq, torque_rep = limit_upper_body_torque(robot, ut, uq, margin=UPPER_BODY_TORQUE_MARGIN)
     # the blends must also respect the speed limits
     vmax = robot.v_max[np.asarray(robot.upper_body_v) - 6] * 0.9
     lo = robot.q_lower[np.asarray(robot.upper_body_q) - 7]
@@ -147,7 +155,9 @@ def prepare(problem: Problem, progress=None) -> Prepared:
                                      body_q=nominal_body(robot, seq, ut, uq))
     report = dict(ub.report)
     report["arm_collision_avoidance"] = {side: vars(r) for side, r in avoid.sides.items()}
-    say("upper body: " + "; ".join(f"{side} arm collisions {r.frames_before} -> {r.frames_after} frames, "
+    report["torque_limit"] = vars(torque_rep)
+    say(f"upper body: torque ratio {torque_rep.ratio_before:.2f} -> {torque_rep.ratio_after:.2f} of the effort limits; "
+        + "; ".join(f"{side} arm collisions {r.frames_before} -> {r.frames_after} frames, "
                                      f"abduction up to {r.max_abduction:.2f} rad" for side, r in avoid.sides.items()))
     timings["retarget_s"] = time.perf_counter() - t0
     return Prepared(problem, cap, rec, robot, scale, leg, float(lead_s), seq, ut, uq, report, timings)
