@@ -161,8 +161,8 @@ def test_unreachable_landing_fails_with_group_named(talos):
 def test_structured_derivatives_match_casadi_autodiff(talos):
     """The assembled exact Jacobian / Lagrangian Hessian equal CasADi's own (expanded SX
     AD of the whole NLP) at a random point, on a window containing lift-off and landing. The
-    Hessian leaves out, by design, the curvature of the zmp_midpoint rows: with their
-    multipliers zero it is exact, with them nonzero it differs."""
+    Hessian leaves out, by design, the curvature of the zmp_midpoint and joint_torque_limits
+    rows: with their multipliers zero it is exact, with either nonzero it differs."""
     import casadi as ca
 
     p = make_problem(talos, one_step(talos, 0.25), window=(0.5, 1.3), dt_ocp=0.04)
@@ -173,14 +173,19 @@ def test_structured_derivatives_match_casadi_autodiff(talos):
     x = nlp.x0 + 0.05 * rng.standard_normal(nlp.x0.shape)
     lam_f = 0.7
     lam_g = rng.standard_normal(nlp.g.numel())
-    mid = nlp.g_groups["zmp_midpoint"]
-    assert mid.stop > mid.start
-    H_with = ca.DM(ref.get_function("nlp_hess_l")(x, [], lam_f, lam_g)).full()
+    mid, tau = nlp.g_groups["zmp_midpoint"], nlp.g_groups["joint_torque_limits"]
+    assert mid.stop > mid.start and tau.stop > tau.start
+    lam_all = lam_g.copy()
     lam_g[mid] = 0.0
+    lam_g[tau] = 0.0
     H_ref = ca.DM(ref.get_function("nlp_hess_l")(x, [], lam_f, lam_g)).full()
     H = ca.DM(nlp.functions["hess_lag"](x, [], lam_f, lam_g)).full()
     assert np.abs(np.triu(H) - np.triu(H_ref)).max() <= 1e-9 * max(1.0, np.abs(H_ref).max())
-    assert np.abs(np.triu(H_with) - np.triu(H_ref)).max() > 1e-6 * max(1.0, np.abs(H_ref).max())
+    for group in (mid, tau):
+        lam_one = lam_g.copy()
+        lam_one[group] = lam_all[group]
+        H_with = ca.DM(ref.get_function("nlp_hess_l")(x, [], lam_f, lam_one)).full()
+        assert np.abs(np.triu(H_with) - np.triu(H_ref)).max() > 1e-6 * max(1.0, np.abs(H_ref).max())
     g_ref, J_ref = ref.get_function("nlp_jac_g")(x, [])
     g, J = nlp.functions["jac_g"](x, [])
     f_ref, gf_ref = ref.get_function("nlp_grad_f")(x, [])
@@ -427,3 +432,61 @@ def test_guess_from_a_motion_recovers_its_knot_states(step_result):
     short = dataclasses.replace(m, t=m.t[:100], q=m.q[:100], contact=m.contact[:100], zmp_ref=m.zmp_ref[:100])
     with pytest.raises(ValueError, match="does not cover|not the window"):
         guess_from_motion(nlp, short)
+
+
+def test_joint_torque_rows_are_pinocchio_inverse_dynamics_minus_the_corner_forces(talos):
+    """The ``joint_torque_limits`` residual of a knot is, per free joint, Pinocchio's
+    ``rnea(q, v, a)`` minus ``J_c^T f_c`` of the corner forces (the corners at the stance poses,
+    the forces from the ray weights), over ``(1 - margins.torque) effort``; at a random point in
+    double support and in single support (the swing foot's forces are then bounded to zero by
+    no_contact_force and do not enter the check)."""
+    from ocp_dance.ocp.transcription import pyramid_rays
+
+    P = make_problem(talos, one_step(talos, 0.2), window=(0.0, 2.0), dt_ocp=0.04, upper=waving_arms(talos))
+    nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)
+    model, data = nlp.twin.model, nlp.twin.model.createData()
+    rays = pyramid_rays(P.margins.mu)
+    L, W = talos.sole_size
+    cx, cy = L / 2 - P.margins.cop, W / 2 - P.margins.cop
+    corners = np.array([[cx, cy, 0], [cx, -cy, 0], [-cx, -cy, 0], [-cx, cy, 0]])
+    mg = pin.computeTotalMass(model) * 9.81
+    rng = np.random.default_rng(7)
+    k_single = int(np.argmin(np.abs(P.knots - 0.9)))
+    for k, loaded in ((5, (0, 1)), (k_single, (1,))):
+        z = nlp.x0.reshape(P.n_knots, -1)[k].copy()
+        for name, scale in (("dq", 0.02), ("v", 0.5), ("a", 2.0), ("f", 0.05)):
+            sl = nlp.x_blocks[name][0]
+            z[sl] += scale * np.abs(rng.standard_normal(sl.stop - sl.start)) if name == "f" else \
+                scale * rng.standard_normal(sl.stop - sl.start)
+        fsl = nlp.x_blocks["f"][0]
+        for i in {0, 1} - set(loaded):
+            z[fsl.start + 16 * i: fsl.start + 16 * i + 16] = 0.0
+        out = nlp.functions["knot"](z=z, par=nlp.par[:, k])
+        d = np.zeros(model.nv)
+        d[nlp.tv_free] = z[nlp.x_blocks["dq"][0]]
+        q = pin.integrate(model, nlp.q_nom[:, k], d)
+        v, a = nlp.vd[:, k].copy(), nlp.ad[:, k].copy()
+        v[nlp.tv_free] = z[nlp.x_blocks["v"][0]]
+        a[nlp.tv_free] = z[nlp.x_blocks["a"][0]]
+        tau = pin.rnea(model, data, q, v, a)
+        pin.computeJointJacobians(model, data, q)
+        stance = z[nlp.x_blocks["s"][0]].reshape(2, 3)
+        lam = z[fsl]
+        for i in loaded:
+            Rs = pin.utils.rotate("z", stance[i, 2])
+            ps = np.array([stance[i, 0], stance[i, 1], 0.0])
+            jid = model.frames[model.getFrameId(talos.sole_frames[i])].parentJoint
+            J6 = pin.getJointJacobian(model, data, jid, pin.LOCAL_WORLD_ALIGNED)
+            o = data.oMi[jid].translation
+            for c in range(4):
+                f = mg * rays @ lam[16 * i + 4 * c: 16 * i + 4 * c + 4]
+                r = ps + Rs @ corners[c] - o
+                Jp = J6[:3] - pin.skew(r) @ J6[3:]
+                tau -= Jp.T @ f
+        names = [model.names[j] for j in range(2, model.njoints)]
+        rows = [model.joints[model.getJointId(n)].idx_v for n in names if n in P.free_joints]
+        eff = np.array([talos.model.effortLimit[talos.model.joints[talos.model.getJointId(n)].idx_v]
+                        for n in names if n in P.free_joints])
+        ref = tau[rows] / ((1 - P.margins.torque) * eff)
+        np.testing.assert_allclose(np.asarray(out["tau"]).ravel(), ref, atol=1e-9 * (1 + np.abs(ref).max()))
+        assert np.abs(ref).max() > 0.05  # not a vacuous comparison

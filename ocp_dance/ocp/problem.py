@@ -95,6 +95,9 @@ class Margins:
         velocity: [-] fraction of each joint's URDF velocity limit kept free at the knots: the
             interpolant's velocity peaks between them (by 1.2 % over a knot-level bound on the
             hip of a fast mct_dance swing).
+        torque: [-] fraction of each optimised joint's URDF effort limit kept free at the
+            knots (for the servos' corrections: without torque limits the support hip of
+            Talos needed up to 1.7 times its 160 N m, and the executed dance saturated it).
     """
 
     cop: float = 0.025
@@ -105,6 +108,7 @@ class Margins:
     mu: float = 0.5
     yaw_friction: float = 0.85
     velocity: float = 0.03
+    torque: float = 0.15
 
 
 @dataclass(frozen=True)

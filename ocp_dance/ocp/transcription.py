@@ -97,6 +97,9 @@ GROUPS = {
     "swing_clearance": "swing sole centre at z >= margins.mid_clearance at t1 [m]",
     "self_collision": "leg proxy sphere distances >= margins.collision on the screened (knot, pair) set [m]",
     "no_contact_force": "zero force on a swinging foot (bounds) [m g]",
+    "joint_torque_limits": "free joints' torques (inverse dynamics minus the corner forces' torques) within "
+                           "1 - margins.torque of the URDF effort limits, at every knot: tau / ((1 - margin) effort) "
+                           "in [-1, 1] [-]",
     "joint_position_limits": "URDF position limits (bounds) [rad]",
     "knee_margin": "knee flexion >= theta_s + margins.joint (bounds; the margin covers the interpolant between knots) [rad]",
     "joint_velocity_limits": "URDF velocity limits times 1 - margins.velocity (bounds) [rad/s]",
@@ -114,7 +117,9 @@ COST_TERMS = ("waist_height", "waist_orientation", "swing_position", "swing_orie
 #: Knot residuals stacked (in this order) into the constraint residual r(z_k) (n_r,).
 _CON_OUTPUTS = ("dyn", "sole_err_l", "sole_err_r", "sole_vel_l", "sole_vel_r", "sole_acc_l", "sole_acc_r",
                 "corner_z_l", "corner_z_r",
-                "sole_z", "yaw_l", "yaw_r")
+                "sole_z", "yaw_l", "yaw_r", "tau")
+#: Knot residuals whose curvature the Lagrangian's Hessian leaves out (the last of _CON_OUTPUTS).
+_NO_CURVATURE = ("tau",)
 
 
 @dataclass
@@ -461,6 +466,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
         add("landing_velocity", ca.vertcat(*landv_exprs), 0.0, 0.0)
     add("yaw_friction", ca.vertcat(*[ca.vec(cols(out(f"yaw_{tag}"), [k for k in range(K) if fcontact[k, i]]))
                                      for i, tag in enumerate("lr")]), 0.0, np.inf)
+    add("joint_torque_limits", out("tau"), -1.0, 1.0)
     add("swing_above_floor", ca.vertcat(*[ca.vec(cols(out(f"corner_z_{tag}"), [k for k in range(K) if not contact[k, i]]))
                                           for i, tag in enumerate("lr")]), 0.0, np.inf)
     cl = [out("sole_z")[i, k] for k in P.mid_knots for i in range(2) if not contact[k, i]]
@@ -637,6 +643,31 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     return nlp
 
 
+def _free_joint_torques(twin, robot, P, q, v_t, a_t, corner_forces, mg):
+    """(n_free_joints,) torques of the free non-root joints over ``(1 - margins.torque)`` times
+    their URDF effort limits: the twin's inverse dynamics (Pinocchio's ``rnea(q, v, a)[6:]``)
+    minus the torques of the corner forces on the joints that support each foot,
+    ``z_j . ((p_c - o_j) x f_c)`` (joint world axis z_j, origin o_j)."""
+    tm = twin.model
+    tau_all = twin._joint_torques(q, v_t, a_t)
+    oR, op = twin._forward_kinematics(q)
+    foot_joint = [tm.frames[tm.getFrameId(f)].parentJoint for f in robot.sole_frames]
+    rows = []
+    for j in range(2, tm.njoints):
+        name = tm.names[j]
+        if name not in P.free_joints:
+            continue
+        zj = ca.mtimes(oR[j], ca.DM(twin._joints[j].axis))
+        tj = tau_all[j - 2]
+        for i in range(2):
+            if j in tm.supports[foot_joint[i]]:
+                for pc, fc in corner_forces[i]:
+                    tj = tj - mg * ca.dot(zj, ca.cross(pc - op[j], fc))
+        eff = float(robot.model.effortLimit[robot.model.joints[robot.model.getJointId(name)].idx_v])
+        rows.append(tj / ((1.0 - P.margins.torque) * eff))
+    return ca.vertcat(*rows)
+
+
 def threads() -> int:
     """Threads of the per-knot evaluations: ``OCP_DANCE_THREADS`` if set, else the CPUs this
     process may use (at most 8)."""
@@ -767,6 +798,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
     q_eps = twin.integrate_fn(q, eps * v_t + eps ** 2 / 2 * a_t)  # the motion through q_k
 
     sole_sup, sole_swing, sole_vel, sole_acc, corner_z, sole_z, cop_mom, yawf = [], [], [], [], [], [], [], []
+    corner_forces: tuple[list, list] = ([], [])  # per foot: (world point, force [in m g]) of each corner
     rays = ca.DM(pyramid_rays(M.mu))
     # largest torsional friction moment of the sole under uniform pressure: mu f_z r_eq
     r_eq = equivalent_friction_radius(float(robot.sole_size[0]), float(robot.sole_size[1]))
@@ -807,6 +839,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
         for j in range(4):
             fc = ca.mtimes(rays, fs[16 * i + 4 * j: 16 * i + 4 * j + 4])
             rc = ca.mtimes(Rs, ca.DM(corners_local[j]))  # corner about the stance sole centre
+            corner_forces[i].append((ps + rc, fc))
             F_tot += fc
             Mom += ca.cross(ps + rc - com, fc)
             mom_c += ca.cross(rc, fc)
@@ -817,6 +850,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
         yawf.append(ca.vertcat(lim - mom_c[2], lim + mom_c[2]))
     # dynamics [in m g]: hdot_lin = m g F + m g_vec ; hdot_ang = m g * sum (p - c) x F
     dyn = ca.vertcat(hdot[0:3] / mg - F_tot - ca.DM([0, 0, -1.0]), hdot[3:6] / mg - Mom)
+    tau_rows = _free_joint_torques(twin, robot, P, q, v_t, a_t, corner_forces, mg)
     # self-collision between the legs' proxy spheres: a function of its own over every pair
     # (independent of the screening, so compiled once per robot), applied only at the knots
     # that have screened pairs
@@ -868,6 +902,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
         "corner_z_l": corner_z[0], "corner_z_r": corner_z[1],
         "sole_z": ca.vertcat(*sole_z),
         "yaw_l": yawf[0], "yaw_r": yawf[1],
+        "tau": tau_rows,
         "cost_terms": ct,
     }
     names = list(knot_out)
@@ -881,7 +916,11 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
         o += knot_out[n].numel()
     sigma = ca.SX.sym("sigma")
     mu = ca.SX.sym("mu", n_r)
-    lag_k = sigma * ca.sum1(ct) + ca.dot(mu, r_stack)
+    # the Hessian leaves out the joint_torque_limits rows' curvature: inequalities that bind only
+    # on the heaviest moments of a dance (their multipliers are zero elsewhere), and the second
+    # derivatives of whole-body inverse dynamics would dominate the per-knot Hessian
+    n_h = row0[_NO_CURVATURE[0]]
+    lag_k = sigma * ca.sum1(ct) + ca.dot(mu[:n_h], r_stack[:n_h])
     H_knot = ca.Function("H_knot", [z, par, sigma, mu], [ca.hessian(lag_k, z)[0]])
     J_knot = ca.Function("J_knot", [z, par], [ca.jacobian(r_stack, z)])
     G_knot = ca.Function("G_knot", [z, par], [ca.gradient(ca.sum1(ct), z)])
