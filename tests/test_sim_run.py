@@ -82,3 +82,43 @@ def test_wrong_robot_is_refused():
     t = np.arange(0.0, 0.1, 0.005)
     with pytest.raises(ValueError, match="not g1"):
         simulate(motion_of(talos, t, np.tile(talos.standing_q(), (len(t), 1))), g1)
+
+
+def test_stabilizer_removes_the_zmp_error_of_a_model_error():
+    """A 10 kg payload 20 cm in front of the chest, which the Motion does not know, moves the
+    measured ZMP forward of the reference; the stabilizer's waist correction brings it back
+    (open loop it stays)."""
+    import mujoco
+
+    from ocp_dance.sim.model import build_model
+
+    robot = load_robot("talos")
+    t = np.arange(0.0, 4.0 + 1e-9, 0.005)
+    motion = motion_of(robot, t, np.tile(robot.standing_q(), (len(t), 1)))
+    # the reference ZMP of the standing posture: the CoM's ground projection
+    data = robot.model.createData()
+    motion.zmp_ref[:] = pin.centerOfMass(robot.model, data, robot.standing_q())[:2]
+
+    def loaded():
+        sim = build_model(robot)
+        b = sim.model.body("torso_2_joint_body").id
+        m0, c0 = sim.model.body_mass[b], sim.model.body_ipos[b].copy()
+        m1, p1 = 10.0, np.array([0.2, 0.0, 0.1])
+        sim.model.body_ipos[b] = (m0 * c0 + m1 * p1) / (m0 + m1)
+        sim.model.body_mass[b] = m0 + m1
+        mujoco.mj_setConst(sim.model, mujoco.MjData(sim.model))
+        return sim
+
+    def late_error(rep):
+        s = rep.series
+        late = s["t"] > 3.0
+        return np.nanmean(s["zmp"][late, 0] - s["zmp_ref"][late, 0])
+
+    open_loop = simulate(motion, robot, loaded())
+    stab = simulate(motion, robot, loaded(), stabilizer=True)
+    assert open_loop.completed and stab.completed
+    assert late_error(open_loop) > 0.01  # the payload pulls the ZMP forward
+    assert abs(late_error(stab)) < 0.3 * late_error(open_loop), (late_error(open_loop), late_error(stab))
+    # the correction moved the waist back, by less than its 3 cm cap
+    base_dx = stab.series["base"][-1, 0] - open_loop.series["base"][-1, 0]
+    assert -0.03 - 1e-3 < base_dx < -0.005

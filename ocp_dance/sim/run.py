@@ -38,6 +38,29 @@ FALL_HEIGHT = 0.6
 #: a sole carries load (has touched down) when its floor force exceeds this fraction of the weight.
 LOAD_FRACTION = 0.05
 
+# The stabilizer (``simulate(..., stabilizer=True)``), like HRP-2's in the paper (§6.5): "the
+# stabilizer slightly modifies the horizontal waist position in order to correct errors between a
+# given reference ZMP and an actual ZMP obtained by force sensors". The waist offset e (x, y) is
+# driven by the measured ZMP error and held by the centre-of-mass error (Kajita et al., IROS 2010,
+# "Biped walking stabilization based on linear inverted pendulum tracking"):
+#
+#     de/dt = STAB_K_ZMP (p - p_ref) - STAB_K_COM (c - c_ref),   |e| <= STAB_MAX_M,
+#
+# p the ZMP measured from the floor forces (low-passed, STAB_FILTER_S), c the measured centre of
+# mass, refs from the Motion; e is realised by the legs with the soles held
+# (:func:`_waist_shift_maps`). On the linear inverted pendulum (w^2 = g / z_c) the error dynamics
+# have the characteristic polynomial s^2 + (w^2 / K_ZMP) s + w^2 (K_COM / K_ZMP - 1): stable for
+# K_COM > K_ZMP > 0. A ZMP-only law (de/dt = -K (p - p_ref), which looks natural) is unstable: the
+# ZMP answers the waist's acceleration before its position (tried: the standing robot fell in 2 s).
+#: [1/s] waist velocity per metre of ZMP error.
+STAB_K_ZMP = 4.0
+#: [1/s] waist velocity per metre of centre-of-mass error (> STAB_K_ZMP).
+STAB_K_COM = 5.5
+#: [m] largest waist offset.
+STAB_MAX_M = 0.03
+#: [s] time constant of the first-order low-pass on the measured ZMP error.
+STAB_FILTER_S = 0.02
+
 
 @dataclass
 class SimReport:
@@ -83,9 +106,34 @@ def _sole_pose(d, sim: SimModel, i: int) -> np.ndarray:
     return np.array([p[0], p[1], np.arctan2(R[1, 0], R[0, 0])])
 
 
+def _waist_shift_maps(robot, Q: np.ndarray, sim: SimModel) -> np.ndarray:
+    """(N, n_act, 2): per reference sample, the change of the actuated joints' targets per
+    metre of horizontal waist shift (x, y, world) with both soles held where they are: for each
+    leg, ``J_leg^-1 [-e; 0]`` of its sole frame's Jacobian (world-aligned, the leg's 6 columns):
+    the base moving by e is the sole moving by -e relative to it."""
+    import pinocchio as pin
+
+    pm = robot.model
+    data = pm.createData()
+    act_of_v = {pm.joints[pm.getJointId(n)].idx_v: c for c, n in enumerate(sim.joint_names)}
+    out = np.zeros((len(Q), len(sim.joint_names), 2))
+    for k, q in enumerate(Q):
+        pin.computeJointJacobians(pm, data, q)
+        pin.updateFramePlacements(pm, data)
+        for i in range(2):
+            J = pin.getFrameJacobian(pm, data, robot.sole_frame_ids[i], pin.LOCAL_WORLD_ALIGNED)
+            cols = np.asarray(robot.leg_v[i])
+            dq = np.linalg.solve(J[:, cols], -np.eye(6)[:, :2])
+            for r, v in enumerate(cols):
+                out[k, act_of_v[int(v)]] = dq[r]
+    return out
+
+
 def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FALL_HEIGHT,
-             series_dt: float = 0.01, feedforward: bool = True) -> SimReport:
-    """Execute ``motion`` (a :class:`~ocp_dance.motion.Motion` of ``robot``) open loop.
+             series_dt: float = 0.01, feedforward: bool = True, stabilizer: bool = False) -> SimReport:
+    """Execute ``motion`` (a :class:`~ocp_dance.motion.Motion` of ``robot``): open loop, or with
+    ``stabilizer`` the paper's horizontal waist correction from the measured ZMP error (§6.5;
+    see :data:`STAB_K_ZMP`).
 
     Raises:
         ValueError: the Motion is of another robot.
@@ -115,6 +163,11 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
         ff = tau_ff[:, jv] / sim.kp  # the torque as a servo target offset
     else:
         ff = np.zeros_like(ref_joints)
+    shift_maps = _waist_shift_maps(robot, Q, sim) if stabilizer else None
+    e_waist, err_f = np.zeros(2), np.zeros(2)
+    if stabilizer:
+        dcom = pm.createData()
+        com_ref = np.array([pin.centerOfMass(pm, dcom, q)[:2] for q in Q])
     d.qpos[:] = qpos_from_pinocchio(sim, robot, Q[0])
     if len(t_ref) > 1:
         v0 = pin.difference(pm, Q[0], Q[1]) / (t_ref[1] - t_ref[0])
@@ -156,6 +209,8 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
         vref = (1 - w) * ref_vel[k] + w * ref_vel[k + 1] if len(t_ref) > 1 else ref_vel[0]
         fk = (1 - w) * ff[k] + w * ff[k + 1] if len(t_ref) > 1 else ff[0]
         d.ctrl[:] = ref + lead * vref + fk
+        if shift_maps is not None:
+            d.ctrl[:] += shift_maps[kn] @ e_waist
         mujoco.mj_step(m, d)
         terr.append(np.abs(d.qpos[sim.qpos_adr] - ref))
         at_limit = np.abs(d.actuator_force) >= 0.999 * sim.effort
@@ -183,6 +238,13 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
         zref = motion.zmp_ref[kn] if motion.zmp_ref is not None else np.full(2, np.nan)
         if fz > 1e-6 and np.all(np.isfinite(zref)):
             zerr.append(float(np.linalg.norm(mom / fz - zref)))
+            if shift_maps is not None and fz > load:
+                err_f += (dt / STAB_FILTER_S) * (mom / fz - zref - err_f)
+        if shift_maps is not None:
+            e_waist += dt * (STAB_K_ZMP * err_f - STAB_K_COM * (d.subtree_com[0][:2] - com_ref[kn]))
+            nrm = float(np.linalg.norm(e_waist))
+            if nrm > STAB_MAX_M:
+                e_waist *= STAB_MAX_M / nrm
         if s % every == 0:
             ser["t"].append(t + dt)
             ser["zmp"].append(mom / fz if fz > 1e-6 else np.full(2, np.nan))
