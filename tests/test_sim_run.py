@@ -59,6 +59,7 @@ def test_standing_completes_without_slip(name):
     assert np.all(ser["zmp"][1:] > lo) and np.all(ser["zmp"][1:] < hi)  # (no contact force yet at the first step)
     assert np.ptp(ser["sole"], axis=0).max() < 1e-3
     assert "series" not in rep.as_dict() and "series" in rep.as_dict(series=True)
+    assert 0.0 < rep.torque_ratio_max < 1.0 and rep.torque_ratio_joint in rep_joints(robot)
 
 
 @pytest.mark.parametrize("name", ["talos", "g1"])
@@ -122,3 +123,7 @@ def test_stabilizer_removes_the_zmp_error_of_a_model_error():
     # the correction moved the waist back, by less than its 3 cm cap
     base_dx = stab.series["base"][-1, 0] - open_loop.series["base"][-1, 0]
     assert -0.03 - 1e-3 < base_dx < -0.005
+
+
+def rep_joints(robot):
+    return set(robot.actuated_joints)

@@ -86,6 +86,10 @@ class SimReport:
     contacts: list = field(default_factory=list)
     #: per actuated joint that ever saturated: the fraction of steps at its force limit.
     saturated_joints: dict = field(default_factory=dict)
+    #: the feed-forward's largest |tau| / effort over the Motion and its joint (the torque the
+    #: Motion needs by inverse dynamics: above 1, no servo can follow it); None without it.
+    torque_ratio_max: float | None = None
+    torque_ratio_joint: str = ""
     #: time series sampled every ``series_dt`` of simulated time: ``t`` (n,), measured ``zmp``
     #: (n, 2; NaN without floor contact), ``zmp_ref`` (n, 2), ``base`` position (n, 3) and the
     #: soles' planar poses ``sole`` (n, 2, 3: x, y, yaw; left, right).
@@ -161,8 +165,11 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
         tau_ff, _ = feedforward_torques(motion, robot)
         jv = np.array([pm.joints[pm.getJointId(n)].idx_v - 6 for n in sim.joint_names])
         ff = tau_ff[:, jv] / sim.kp  # the torque as a servo target offset
+        ratio = np.abs(tau_ff[:, jv]).max(axis=0) / np.where(sim.effort > 0, sim.effort, np.inf)
+        ff_ratio = (float(ratio.max()), sim.joint_names[int(np.argmax(ratio))])
     else:
         ff = np.zeros_like(ref_joints)
+        ff_ratio = (None, "")
     shift_maps = _waist_shift_maps(robot, Q, sim) if stabilizer else None
     e_waist, err_f = np.zeros(2), np.zeros(2)
     if stabilizer:
@@ -290,6 +297,6 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
         zmp_err_max_m=max(zerr) if zerr else None, zmp_err_rms_m=float(np.sqrt(np.mean(np.square(zerr)))) if zerr else None,
         tracking_err_max_rad=float(T.max()), tracking_err_rms_rad=float(np.sqrt(np.mean(T ** 2))),
         saturation_fraction=sat / max(len(terr), 1), real_time_factor=float(dur / wall) if wall > 0 else float("inf"),
-        landings=landings, contacts=contacts,
+        landings=landings, contacts=contacts, torque_ratio_max=ff_ratio[0], torque_ratio_joint=ff_ratio[1],
         saturated_joints={n: float(c / max(len(terr), 1)) for n, c in zip(sim.joint_names, sat_j) if c > 0},
         series={k: np.asarray(v, float) for k, v in ser.items()})
