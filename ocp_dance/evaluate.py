@@ -22,6 +22,11 @@ Metrics (the ``evaluate --json`` keys of ARCHITECTURE.md, plus worst-case locati
 * ``joint_vel_ratio_max``: max over sample intervals and joints of ``|v| / v_max`` with
   ``v = pin.difference(q_k, q_k+1) / dt`` (forward difference; the time reported is the
   interval midpoint).
+* ``torque_ratio_max``: max over samples and actuated joints of ``|tau| / effort`` (URDF), tau
+  the inverse-dynamics torques with the soles' forces distributed in their friction cones
+  (:func:`ocp_dance.sim.feedforward.feedforward_torques`, the feed-forward of the MuJoCo
+  execution); ``torque_ratio_joint`` / ``_t_s``; ``torque_over_limit_fraction`` of the samples
+  with some joint above its limit.
 * ``knee_margin_min_rad``: min over time and knees of ``robot.knee_margin(q) - theta_s``.
 * ``self_collision_min_m``: :class:`~ocp_dance.robots.collision.SelfCollision` minimum
   distance every ``collision_stride`` samples, at both samples of every contact switch and at
@@ -70,7 +75,7 @@ LIMIT_TOL = 1e-9  # [rad] tolerance of the joint position limit check
 
 #: The report keys of ARCHITECTURE.md (``evaluate --json``), always present.
 REPORT_KEYS = (
-    "zmp_margin_min_m", "joint_pos_violations", "joint_vel_ratio_max", "knee_margin_min_rad",
+    "zmp_margin_min_m", "joint_pos_violations", "joint_vel_ratio_max", "torque_ratio_max", "knee_margin_min_rad",
     "self_collision_min_m", "support_slip_max_m", "support_tilt_max_rad", "landing_err_max_m",
     "landing_yaw_err_max_rad", "switch_timing_err_max_s", "squat_depth_err_max_m",
     "yaw_friction_ratio_max",
@@ -329,6 +334,18 @@ def evaluate(motion: Motion, tasks: TaskSequence | None = None, robot=None, mu: 
         metrics["joint_vel_ratio_t_s"] = float(0.5 * (t[k] + t[k + 1]))
     vel_ratio = np.nanmax(np.where(np.isfinite(ratio), ratio, -np.inf), axis=1)
 
+    # ---- joint torques (inverse dynamics, the soles' forces in their cones)
+    from .sim.feedforward import feedforward_torques
+
+    tau, _ = feedforward_torques(motion, robot, mu=mu)
+    eff = np.asarray(model.effortLimit[6:], float)
+    tr = np.abs(tau) / np.where(eff > 0, eff, np.inf)
+    k, j = np.unravel_index(int(np.argmax(tr)), tr.shape)
+    metrics["torque_ratio_max"] = float(tr[k, j])
+    metrics["torque_ratio_joint"] = model.names[next(i for i in range(1, model.njoints) if model.joints[i].idx_v == j + 6)]
+    metrics["torque_ratio_t_s"] = float(t[k])
+    metrics["torque_over_limit_fraction"] = float(np.mean(tr.max(axis=1) > 1.0))
+
     # ---- knee margin
     km = np.array([robot.knee_margin(q) for q in Q]) - robot.execution.theta_s
     k, j = np.unravel_index(int(np.argmin(km)), km.shape)
@@ -541,6 +558,9 @@ def format_report(metrics: dict[str, Any]) -> list[str]:
            if metrics.get("joint_pos_excess_joint") else ""),
         f"velocity ratio max  {v('joint_vel_ratio_max', '.2f')}"
         + (f" ({metrics['joint_vel_ratio_joint']}{at('joint_vel_ratio_t_s')})" if metrics.get("joint_vel_ratio_joint") else ""),
+        f"torque ratio max    {v('torque_ratio_max', '.2f')}"
+        + (f" ({metrics['torque_ratio_joint']}{at('torque_ratio_t_s')}; over the limit at "
+           f"{100 * metrics['torque_over_limit_fraction']:.1f} % of the samples)" if metrics.get("torque_ratio_joint") else ""),
         f"knee margin min     {v('knee_margin_min_rad', '.1f', 180 / math.pi, ' deg')} (beyond theta_s)",
         f"self-collision min  {v('self_collision_min_m', '.1f', 1e3, ' mm')}"
         + (f" ({' / '.join(metrics['self_collision_pair'])})" if metrics.get("self_collision_pair") else ""),

@@ -68,3 +68,24 @@ def test_feedforward_takes_the_load_off_the_servos():
     assert with_ff.completed and without.completed
     assert with_ff.tracking_err_rms_rad < 0.3 * without.tracking_err_rms_rad, (
         with_ff.tracking_err_rms_rad, without.tracking_err_rms_rad)
+
+
+def test_evaluator_reports_the_torque_ratio_of_the_unique_static_torques():
+    from ocp_dance.evaluate import evaluate
+
+    robot = load_robot("talos")
+    q = _over_left_foot(robot)
+    t = np.arange(0.0, 0.05 + 1e-9, 0.005)
+    m = motion_of(robot, t, np.tile(q, (len(t), 1)))
+    m.contact[:, 1] = False
+    model, data = robot.model, robot.model.createData()
+    g = pin.computeGeneralizedGravity(model, data, q)
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    J = pin.getFrameJacobian(model, data, robot.sole_frame_ids[0], pin.LOCAL_WORLD_ALIGNED)
+    ref = g[6:] - J[:, 6:].T @ np.linalg.solve(J[:, :6].T, g[:6])
+    ratio = np.abs(ref) / model.effortLimit[6:]
+    met = evaluate(m, robot=robot, collision_stride=0).metrics
+    assert met["torque_ratio_max"] == pytest.approx(ratio.max(), rel=1e-3)
+    assert met["torque_ratio_joint"] == model.names[1 + int(np.argmax(ratio)) + 1]
+    assert met["torque_over_limit_fraction"] == (1.0 if ratio.max() > 1 else 0.0)
