@@ -157,7 +157,7 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     report["arm_collision_avoidance"] = {side: vars(r) for side, r in avoid.sides.items()}
     report["torque_limit"] = vars(torque_rep)
     say(f"upper body: torque ratio {torque_rep.ratio_before:.2f} -> {torque_rep.ratio_after:.2f} of the effort limits; "
-        + "; ".join(f"{side} arm collisions {r.frames_before} -> {r.frames_after} frames, "
+        + "; ".join(f"{side} arm collisions at {len(r.frames_before)} -> {len(r.frames_after)} checked frames, "
                                      f"abduction up to {r.max_abduction:.2f} rad" for side, r in avoid.sides.items()))
     timings["retarget_s"] = time.perf_counter() - t0
     return Prepared(problem, cap, rec, robot, scale, leg, float(lead_s), seq, ut, uq, report, timings)
