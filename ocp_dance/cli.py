@@ -8,34 +8,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 import time
 from dataclasses import asdict
 from pathlib import Path
 
 from .errors import OcpDanceError
 from .motion import json_default
+from .runs import write_atomic as _write_atomic
 
 EXIT_INPUT = 2
 
 
 def _say(msg: str) -> None:
     print(msg, flush=True)
-
-
-def _write_atomic(path: Path, write) -> None:
-    """Write through a temporary file in the same folder, then rename (nothing half-written)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 # ------------------------------------------------------------------ captures
@@ -130,190 +116,16 @@ def cmd_synth(args) -> int:
 
 
 def cmd_solve(args) -> int:
-    from .baseline.generate import generate, options_from_table
-    from .evaluate import evaluate, format_report
-    from .pipeline import prepare
+    """`solve PROBLEM --method baseline|ocp` (:mod:`ocp_dance.runs`); exit 3 when the OCP failed."""
     from .problem import load_problem
+    from .runs import run_method
 
     prob = load_problem(args.problem)
-    if args.method == "ocp":
-        return _solve_ocp(prob, Path(args.out), args)
-    opts = options_from_table(prob.tables.get("baseline", {}), prob.path)
-    out = Path(args.out)
-    t_all = time.perf_counter()
-    prep = prepare(prob, progress=_say)
-    t0 = time.perf_counter()
-    res = generate(prep.robot, prep.tasks, prep.upper_t, prep.upper_q, opts, progress=_say)
-    t_gen = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    ev = evaluate(res.motion, prep.tasks, prep.robot, mu=opts.mu)
-    t_eval = time.perf_counter() - t0
-    report = dict(res.report)
-    report.update({
-        "problem": str(prob.path), "robot": prep.robot.name, "scale": prep.scale, "dancer_leg_m": prep.dancer_leg_m,
-        "lead_s": prep.lead_s, "recognition": prep.recognition.tasks.counts(),
-        "recognition_warnings": prep.recognition.warnings, "upper_body": {k: v for k, v in prep.upper_report.items() if k != "joints"},
-        "timings_s": {**prep.timings, "generation_s": t_gen, "evaluation_s": t_eval, "total_s": time.perf_counter() - t_all},
-        "evaluation": ev.metrics,
-    })
-    res.motion.stats = report
-    out.mkdir(parents=True, exist_ok=True)
-    _write_atomic(out / "tasks.json", lambda p: prep.tasks.save(p))  # the dancer's, robot space
-    _write_atomic(out / "tasks_refined.json", lambda p: res.tasks.save(p))  # after skill refinement
-    _write_atomic(out / "motion.npz", lambda p: res.motion.save(p))
-    _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=json_default) + "\n"))
-    if args.csv:
-        _write_atomic(out / "motion.csv", lambda p: res.motion.save_csv(p))
-    fb, fa = report["faults_before"], report["faults_after"]
-    _say(f"faults before refinement: {sum(fb.values())} {fb}")
-    _say(f"faults after refinement:  {sum(fa.values())} {fa} ({len(report['refinement_log'])} rule firings)")
-    for line in format_report(ev.metrics):
-        _say("  " + line)
-    _say(f"wrote {out / 'motion.npz'}, {out / 'tasks.json'} (dancer's tasks, robot space), {out / 'tasks_refined.json'}, "
-         f"{out / 'report.json'} in {report['timings_s']['total_s']:.1f} s")
-    return 0
-
-
-def _landing_deviation(prep, steps: list[dict], margins) -> list[dict]:
-    """Per STEP: the landing error, and whether the dancer's own step is reachable by the legs:
-    ``nominal_leg_clearance_m``, the smallest distance between the two legs' proxy spheres (the
-    OCP's self-collision model) along the task motion's nominal (leg IK of the dancer's step,
-    landing included) from the STEP's t0 to tf. Below ``margins.collision`` the dancer's step
-    cannot be taken as is, and the OCP must move the landing (``reachable`` False)."""
-    import numpy as np
-
-    from .ocp.problem import nominal_body
-    from .ocp.transcription import default_proxies
-    from .robots.proxies import sphere_distances
-
-    robot = prep.robot
-    proxies = default_proxies(robot)
-    data = robot.model.createData()
-    by_tf = {round(st.tf, 9): st for st in prep.tasks.steps}
-    out = []
-    for s_ in steps:
-        row = {k: s_[k] for k in ("step", "foot", "tf_s", "err_m", "yaw_err_rad")}
-        st = by_tf.get(round(s_["tf_s"], 9)) or min(prep.tasks.steps, key=lambda x: abs(x.tf - s_["tf_s"]))
-        if len(proxies.pairs):
-            t = np.linspace(st.t0, st.tf, max(3, int(round((st.tf - st.t0) / 0.02)) + 1))
-            Q = nominal_body(robot, prep.tasks, t)
-            d = min(float(np.min(sphere_distances(robot, proxies, q, data))) for q in Q)
-            row["nominal_leg_clearance_m"] = d
-            row["reachable"] = bool(d >= margins.collision)
-        out.append(row)
-    return out
-
-
-def _solve_ocp(prob, out: Path, args) -> int:
-    """`solve --method ocp`: the whole-body OCP, window by window for long dances.
-
-    Writes ``motion.npz``, ``tasks.json`` (the dancer's tasks, robot space),
-    ``tasks_refined.json`` (with the solved landing poses) and ``report.json`` (iterations,
-    timings per phase and per window, the worst violation per constraint group, the
-    evaluator's metrics and the landing deviation per STEP). On failure nothing claims
-    success: no motion.npz; the solver's last iterate goes to ``failed_iterate.npz`` and
-    the iterate of smallest constraint violation to ``best_iterate.npz``, the violated groups
-    to ``report.json``; exit 3.
-    """
-    import numpy as np
-
-    from .evaluate import evaluate, format_report
-    from .ocp.options import ocp_options
-    from .ocp.solve import to_motion
-    from .ocp.windows import plan_windows, solve_dance
-    from .pipeline import prepare
-
-    t_all = time.perf_counter()
-    opts = ocp_options(prob.tables.get("ocp"), prob.path)
-    prep = prepare(prob, progress=_say)
-    seq = prep.tasks.sequence
-    plan = plan_windows(prep.tasks, seq[0].t0, seq[-1].tf, opts.window_s, opts.overlap_s)
-    _say(f"OCP: {seq[-1].tf - seq[0].t0:.1f} s in {len(plan)} window(s) of about {opts.window_s:g} s, "
-         f"knots every {opts.dt_ocp:g} s; IPOPT{' with compiled derivatives' if opts.codegen else ''}")
-    guess, t_guess = None, 0.0
-    if opts.warm_start == "baseline":
-        from .baseline.generate import generate, options_from_table
-
-        t0 = time.perf_counter()
-        _say("OCP warm start: generating the baseline's motion")
-        guess = generate(prep.robot, prep.tasks, prep.upper_t, prep.upper_q,
-                         options_from_table(prob.tables.get("baseline", {}), prob.path)).motion
-        t_guess = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    res = solve_dance(prep.robot, prep.tasks, upper=(prep.upper_t, prep.upper_q), dt_ocp=opts.dt_ocp,
-                      window_s=opts.window_s, overlap_s=opts.overlap_s, progress=_say, codegen=opts.codegen,
-                      guess=guess, weights=opts.weights, margins=opts.margins, landing=opts.landing,
-                      solver_options={"ipopt": {"max_iter": opts.max_iter}})
-    t_ocp = time.perf_counter() - t0
-    _say(res.summary())
-    out.mkdir(parents=True, exist_ok=True)
-    report = {
-        "method": "ocp", "problem": str(prob.path), "robot": prep.robot.name, "scale": prep.scale,
-        "success": res.success, "status": res.status, "iterations": res.iterations,
-        "n_knots": int(res.stats.get("n_knots", len(res.t))), "windows": res.stats.get("windows", []),
-        "violations": res.violations, "violated": res.violated, "cost_terms": res.cost_terms,
-        "options": {"dt_ocp": opts.dt_ocp, "window_s": opts.window_s, "overlap_s": opts.overlap_s,
-                    "landing": opts.landing, "codegen": opts.codegen, "max_iter": opts.max_iter,
-                    "warm_start": opts.warm_start,
-                    "weights": vars(opts.weights), "margins": vars(opts.margins)},
-        "timings_s": {**prep.timings, "warm_start_s": t_guess, "build_s": res.build_time, "solve_s": res.solve_time,
-                      "ocp_total_s": t_ocp,
-                      "per_iteration_s": res.solve_time / max(res.iterations, 1)},
-    }
-    if not res.success:
-        _write_atomic(out / "failed_iterate.npz", lambda p: np.savez(p, t=res.t, q=res.q, x=res.x))
-        if res.best_x is not None:
-            _write_atomic(out / "best_iterate.npz",
-                          lambda p: np.savez(p, x=res.best_x, max_violation=res.best_violation))
-        report["best_iterate_violation"] = res.best_violation
-        report["timings_s"]["total_s"] = time.perf_counter() - t_all
-        _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=json_default) + "\n"))
-        if (out / "motion.npz").exists():
-            _say(f"warning: {out / 'motion.npz'} is from an earlier run, not this one (left untouched)")
-        where = f" in window {res.stats['window']}" if "window" in res.stats else ""
-        print(f"ocp-dance: error: OCP failed{where} ({res.status}); violated: {', '.join(res.violated) or 'none re-checked'}; "
-              f"last iterate in {out / 'failed_iterate.npz'}, best in {out / 'best_iterate.npz'}", file=sys.stderr)
-        return 3
-    motion = to_motion(res)
-    t0 = time.perf_counter()
-    ev = evaluate(motion, prep.tasks, prep.robot)
-    report["timings_s"]["evaluate_s"] = time.perf_counter() - t0
-    report["evaluation"] = ev.metrics
-    report["landing_deviation"] = _landing_deviation(prep, ev.metrics.get("landing_steps") or [], opts.margins)
-    report["timings_s"]["total_s"] = time.perf_counter() - t_all
-    motion.stats = report
-    refined = _refined_tasks(prep.tasks, res)
-    _write_atomic(out / "tasks.json", lambda p: prep.tasks.save(p))
-    _write_atomic(out / "tasks_refined.json", lambda p: refined.save(p))
-    _write_atomic(out / "motion.npz", lambda p: motion.save(p))
-    _write_atomic(out / "report.json", lambda p: p.write_text(json.dumps(report, indent=1, default=json_default) + "\n"))
-    for line in format_report(ev.metrics):
-        _say("  " + line)
-    _say(f"wrote {out / 'motion.npz'}, {out / 'tasks.json'}, {out / 'tasks_refined.json'}, {out / 'report.json'} "
-         f"in {report['timings_s']['total_s']:.1f} s")
-    return 0
-
-
-def _refined_tasks(tasks, res):
-    """The task sequence with each STEP's landing pose (on its support sole's frame Sigma_s)
-    replaced by the solved one."""
-    import copy
-
-    import numpy as np
-
-    from .baseline.processors import relative
-
-    out = copy.deepcopy(tasks)
-    knots = res.t
-    for st in out.steps:
-        k = int(np.argmin(np.abs(knots - st.tf)))
-        if abs(knots[k] - st.tf) > 1e-9:
-            continue
-        i = 0 if st.foot == "left" else 1
-        r = relative(res.stance[k, 1 - i], res.stance[k, i])  # landing on the support sole's frame
-        st.r_f = [float(r[0]), float(r[1])]
-        st.yaw_f = float(r[2])
-    return out
+    kw = {"csv": args.csv} if args.method == "baseline" else {}
+    res = run_method(args.method, prob, Path(args.out), progress=_say, **kw)
+    if res.error:
+        print(f"ocp-dance: error: {res.error}", file=sys.stderr)
+    return res.code
 
 
 def _default_problem() -> Path:
