@@ -200,49 +200,92 @@ def cmd_robots(args) -> int:
     return 0
 
 
-def cmd_demo(args) -> int:
-    from .mocap.synth import write_synthetic
+def cmd_compare(args) -> int:
+    """`compare PROBLEM`: both methods, both MuJoCo modes, tables and figures (:mod:`ocp_dance.compare`)."""
+    from .compare import run_compare, summary_lines
     from .problem import load_problem
-    from .tasks.recognize import recognize
-    from .viz import figures
+
+    prob = load_problem(args.problem)
+    out = Path(args.out) if args.out else Path("results") / prob.name
+    cmp = run_compare(prob, out, progress=_say)
+    for line in summary_lines(cmp):
+        _say(line)
+    return 0
+
+
+def _demo_problem(args):
+    """The demo's problem: ``--problem``, else problems/default.toml here, else the built-in default."""
+    from .problem import Problem, load_problem
 
     if args.problem:
         prob = load_problem(args.problem)
     elif Path("problems/default.toml").is_file():
         prob = load_problem("problems/default.toml")
     else:
-        from .problem import Problem
-
         prob = Problem(path=Path("<built-in default>"), name="default", capture="synthetic")
     if prob.capture != "synthetic":
-        raise OcpDanceError(f"{prob.path}: capture: the demo runs the synthetic dancer; use 'recognize' for a file")
-    out = Path(args.out)
-    t0 = time.perf_counter()
-    _say(f"[1/3] synthetic dancer (seed {prob.seed}) -> {out}")
-    paths = write_synthetic(out, seed=prob.seed)
-    from .mocap import load_capture
+        raise OcpDanceError(f"{prob.path}: capture: the demo runs the synthetic dancer; use 'compare' for a file")
+    return prob
+
+
+def _write_viewer(out: Path, say) -> Path | None:
+    """The HTML viewer of the OCP's motion beside the baseline's (the baseline's alone if the OCP failed)."""
+    try:
+        from .viz.view import write_html
+    except ModuleNotFoundError as e:
+        if e.name != "ocp_dance.viz.view":
+            raise
+        say("      the viewer is not available yet (ocp_dance.viz.view); skipped")
+        return None
+    main_, other = out / "ocp" / "motion.npz", out / "baseline"
+    if not main_.is_file():
+        main_, other = out / "baseline" / "motion.npz", None
+    if not main_.is_file():
+        say("      no motion to show; skipped")
+        return None
+    return Path(write_html(main_, out / "viewer.html", compare=other, markers=True))
+
+
+def cmd_demo(args) -> int:
+    """`demo`: synthetic dancer (C3D + truth) -> recognition -> baseline and OCP -> MuJoCo (both
+    modes) -> comparison table and figures -> HTML viewer, in ``--out`` (default results/demo)."""
+    import dataclasses
+
+    from .compare import N_STAGES, Stages, run_compare, summary_lines, window_truth
+    from .mocap.synth import write_synthetic
+    from .tasks.compare import compare_to_truth
     from .tasks.model import TaskSequence
 
-    cap = load_capture(paths["c3d"])
+    prob = _demo_problem(args)
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    stages = Stages(N_STAGES + 3, _say)
+    stages(f"synthetic dancer (seed {prob.seed}) -> {out}")
+    paths = write_synthetic(out, seed=prob.seed)
     truth = TaskSequence.load(paths["truth"])
-    _say(f"[2/3] recognition of {paths['c3d'].name}")
-    rec = recognize(cap, prob.thresholds, prob.markers)
-    for line in _summary(rec):
-        _say("      " + line)
+    stages.sub(f"wrote {paths['c3d']}, {paths['truth']}")
+    # the rest reads the C3D just written, as it would a capture of a real dancer
+    cmp = run_compare(dataclasses.replace(prob, capture=str(paths["c3d"].resolve())), out, progress=_say,
+                      stages=stages, truth=truth)
+    stages("recognition against the ground truth")
+    rec = cmp.prep.recognition
     tasks = out / "tasks.json"
-    _write_atomic(tasks, lambda p: rec.tasks.save(p))
-    _say("[3/3] timeline figure")
-    fig = out / "timeline.png"
-    _write_atomic(fig, lambda p: figures.timeline(rec, p, truth=truth))
-    from .tasks.compare import compare_to_truth
-
-    cmp = compare_to_truth(rec.tasks, truth)
-    (out / "recognition_vs_truth.json").write_text(json.dumps(cmp, indent=1) + "\n")
-    _say(
-        f"done in {time.perf_counter() - t0:.1f} s: STEPs {cmp['n_steps']} (truth {cmp['n_steps_truth']}), "
-        f"timing error max {cmp['timing_err_max_s'] * 1000:.1f} ms, landing error max {cmp['landing_err_max_m'] * 100:.2f} cm"
-    )
-    _say(f"files: {paths['c3d']}, {paths['truth']}, {tasks}, {fig}, {out / 'recognition_vs_truth.json'}")
+    _write_atomic(tasks, lambda p: rec.tasks.save(p))  # the dancer's tasks as recognized (capture space)
+    score = compare_to_truth(rec.tasks, window_truth(truth, prob.start_s, prob.end_s))
+    vs = out / "recognition_vs_truth.json"
+    _write_atomic(vs, lambda p: p.write_text(json.dumps(score, indent=1) + "\n"))
+    stages.sub(f"STEPs {score['n_steps']} (truth {score['n_steps_truth']}), timing error max "
+               f"{score['timing_err_max_s'] * 1000:.1f} ms, landing error max {score['landing_err_max_m'] * 100:.2f} cm")
+    stages("viewer: viewer.html")
+    viewer = _write_viewer(out, _say)
+    for line in summary_lines(cmp)[:-1 - len(cmp.runs)]:  # without the file lines: all files below
+        _say(line)
+    files = [paths["c3d"], paths["truth"], tasks, vs, *cmp.files.values()] + ([viewer] if viewer else [])
+    _say(f"demo done in {time.perf_counter() - t0:.1f} s; files:")
+    for f in files:
+        _say(f"  {f}")
+    for m, r in cmp.runs.items():
+        _say(f"  {m}/: " + ", ".join(p.name for p in r.paths.values()))
     return 0
 
 
@@ -260,7 +303,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="ocp-dance", description="Make a biped humanoid robot dance what a human danced.")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
-    p = sub.add_parser("demo", help="the whole job on the embedded synthetic dancer")
+    p = sub.add_parser("demo", help="the whole job on the embedded synthetic dancer: recognition, both methods, "
+                                    "MuJoCo, comparison, figures, viewer")
     p.add_argument("--out", default="results/demo", help="output folder (default results/demo)")
     p.add_argument("--problem", help="problem TOML (default: problems/default.toml if present, else the built-in default)")
     p.set_defaults(func=cmd_demo)
@@ -289,6 +333,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder: motion.npz, tasks.json, report.json")
     p.add_argument("--csv", action="store_true", help="also write motion.csv (t, q)")
     p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser("compare", help="both methods on one problem, executed in MuJoCo: compare.md/json and figures")
+    p.add_argument("problem", help="problem TOML (see problems/)")
+    p.add_argument("--out", help="output folder (default results/<problem name>)")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("evaluate", help="evaluate a motion.npz (the shared evaluator)")
     p.add_argument("motion", help="motion.npz (tasks.json beside it is used for landing/timing metrics)")

@@ -115,13 +115,40 @@ def test_robots_lists_both(capsys):
 
 
 def test_demo_outside_the_repo(tmp_path, capsys, monkeypatch):
-    """`ocp-dance demo` works from any folder (built-in default problem) and names its files."""
+    """`ocp-dance demo` works from any folder (built-in default problem): it writes the synthetic
+    dancer, hands the C3D it wrote to the comparison (stubbed here: the real one is
+    tests/test_compare.py's, and the whole dance takes minutes), scores the recognition against
+    the truth, numbers its stages and names its files."""
+    from types import SimpleNamespace
+
+    import ocp_dance.compare as compare
+    from ocp_dance.mocap import load_capture
+    from ocp_dance.tasks.recognize import recognize
+
+    seen = {}
+
+    def fake_compare(prob, out, progress=None, stages=None, truth=None):
+        seen.update(prob=prob, out=out, truth=truth)
+        for _ in range(compare.N_STAGES):
+            stages("compare stage")
+        rec = recognize(load_capture(prob.capture), prob.thresholds, prob.markers)
+        f = {"md": out / "compare.md"}
+        f["md"].write_text("table")
+        return compare.Comparison(out, {"timings_s": {"total_s": 1.0}, "methods": {}}, {}, {}, f,
+                                  SimpleNamespace(recognition=rec))
+
+    monkeypatch.setattr(compare, "run_compare", fake_compare)
     monkeypatch.chdir(tmp_path)
     code, stdout, err = run(capsys, "demo", "--out", "demo")
     assert code == 0, err
-    for f in ("synth_seed1.c3d", "synth_seed1_truth.json", "tasks.json", "timeline.png", "recognition_vs_truth.json"):
+    assert seen["prob"].capture.endswith("synth_seed1.c3d") and seen["prob"].seed == 1 and seen["out"].name == "demo"
+    assert seen["truth"] is not None and len(seen["truth"].steps) == 40
+    for i in range(1, compare.N_STAGES + 4):
+        assert f"[{i}/{compare.N_STAGES + 3}]" in stdout
+    for f in ("synth_seed1.c3d", "synth_seed1_truth.json", "tasks.json", "recognition_vs_truth.json", "compare.md"):
         assert (tmp_path / "demo" / f).is_file()
-        assert f in stdout
+        assert f in stdout.split("files:")[-1]
+    assert "viewer" in stdout
     cmp = json.loads((tmp_path / "demo" / "recognition_vs_truth.json").read_text())
     assert cmp["n_steps"] == cmp["n_steps_truth"]
 

@@ -1,4 +1,5 @@
-"""Static figures: the task timeline (paper Fig. 11) and threshold sweeps (paper Fig. 9)."""
+"""Static figures: the task timeline (paper Fig. 11), threshold sweeps (paper Fig. 9), and the
+comparison of the methods: ZMP against the support polygon, feet and waist against the dancer."""
 
 from __future__ import annotations
 
@@ -119,5 +120,149 @@ def sweep_figure(rows_l: list, rows_d: list, path: str | Path, chosen: dict, tit
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+#: line colours of the methods and of the dancer in the comparison figures
+METHOD_COLORS = {"baseline": "#1f77b4", "ocp": "#ff7f0e", "dancer": "#7f7f7f", "tasks": "k"}
+METHOD_LABELS = {"baseline": "baseline (paper §5)", "ocp": "OCP"}
+SIM_STYLES = {"open_loop": dict(color="#2ca02c", lw=0.7, alpha=0.8), "stabilizer": dict(color="#9467bd", lw=0.7, alpha=0.8)}
+
+
+def _label(name: str) -> str:
+    return METHOD_LABELS.get(name, name)
+
+
+def zmp_figure(runs: dict, path: str | Path, title: str | None = None) -> Path:
+    """ZMP x and y over time against the support polygon's extent, one column per method.
+
+    Args:
+        runs: method name -> dict with ``t`` (N,) [s], ``zmp`` (N, 2) [m] (the evaluator's
+            multibody ZMP; NaN where undefined), ``lo`` / ``hi`` (N, 2) [m] the support hull's
+            smallest and largest x and y at each sample (NaN without contact), optionally
+            ``zmp_ref`` (N, 2) [m] and ``measured``: mode name -> dict with ``t`` (n,) [s],
+            ``zmp`` (n, 2) [m] (from MuJoCo's contact forces) and ``fall_t_s`` (float or None).
+            A method whose dict has ``error`` (str) and no ``t`` is drawn as that message.
+        path: PNG to write.
+    """
+    plt = _plt()
+    names = list(runs)
+    fig, axes = plt.subplots(2, max(1, len(names)), figsize=(8 * max(1, len(names)), 7), sharex="col", squeeze=False)
+    for c, name in enumerate(names):
+        r = runs[name]
+        if "t" not in r:
+            for a in axes[:, c]:
+                a.text(0.5, 0.5, f"{_label(name)}: {r.get('error', 'no motion')}", ha="center", va="center",
+                       wrap=True, transform=a.transAxes, fontsize=9)
+                a.set_axis_off()
+            continue
+        t = np.asarray(r["t"], float)
+        for i, axis in enumerate("xy"):
+            a = axes[i, c]
+            lo, hi = np.asarray(r["lo"], float)[:, i], np.asarray(r["hi"], float)[:, i]
+            a.fill_between(t, lo, hi, color="0.85", step="mid", label="support polygon extent", lw=0)
+            a.plot(t, lo, color="0.55", lw=0.5, drawstyle="steps-mid")
+            a.plot(t, hi, color="0.55", lw=0.5, drawstyle="steps-mid")
+            if r.get("zmp_ref") is not None:
+                a.plot(t, np.asarray(r["zmp_ref"], float)[:, i], color="k", lw=0.7, ls="--", label="desired ZMP (zmp_ref)")
+            a.plot(t, np.asarray(r["zmp"], float)[:, i], color=METHOD_COLORS.get(name, "C0"), lw=1.0,
+                   label="ZMP of the motion (evaluator)")
+            for mode, m in (r.get("measured") or {}).items():
+                if m is None or len(m.get("t", [])) == 0:
+                    continue
+                style = SIM_STYLES.get(mode, dict(lw=0.7))
+                a.plot(m["t"], np.asarray(m["zmp"], float)[:, i], label=f"MuJoCo {mode.replace('_', ' ')} (measured)", **style)
+                if m.get("fall_t_s") is not None:
+                    a.axvline(m["fall_t_s"], color=style.get("color", "k"), ls=":", lw=1.2)
+                    if i == 0:
+                        a.annotate(f"{mode.replace('_', ' ')}: fell at {m['fall_t_s']:.2f} s", (m["fall_t_s"], 1.0),
+                                   xycoords=("data", "axes fraction"), xytext=(3, -12), textcoords="offset points",
+                                   fontsize=8, color=style.get("color", "k"))
+            a.set_ylabel(f"ZMP {axis} [m] (world)")
+            a.grid(alpha=0.3)
+            if i == 0:
+                a.set_title(_label(name))
+                a.legend(loc="lower left", fontsize=7, ncol=2)
+        axes[1, c].set_xlabel("time [s]")
+        axes[1, c].set_xlim(t[0], t[-1])
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return Path(path)
+
+
+_BODIES = ("left", "right", "waist")
+_BODY_STYLE = {"left": "-", "right": "--", "waist": ":"}
+
+
+def trajectories(paths: dict, path: str | Path, dancer: dict | None = None, reference: dict | None = None,
+                 targets: dict | None = None, title: str | None = None) -> Path:
+    """Feet and waist of the robot's motions against the dancer's: top view and x, y, z over time.
+
+    Args:
+        paths: method name -> dict with ``t`` (N,) [s] and ``left``, ``right`` (N, 3) [m] the
+            soles' centres and ``waist`` (N, 3) [m] the root, in the world frame.
+        path: PNG to write.
+        dancer: the same keys for the dancer, in the robot's space and time base (scaled), or None.
+        reference: the same keys for the task model's reference (what both methods are given), or None.
+        targets: ``left`` / ``right`` -> (K, 2) [m] the STEPs' landing positions of the task model.
+    """
+    plt = _plt()
+    fig = plt.figure(figsize=(18, 9.5))
+    gs = fig.add_gridspec(3, 4, width_ratios=[1.6, 1, 1, 1])
+    top = fig.add_subplot(gs[:, 0])
+    ax = np.array([[fig.add_subplot(gs[r, c + 1]) for c in range(3)] for r in range(3)])
+    for r in range(3):
+        for c in range(3):
+            if r or c:
+                ax[r, c].sharex(ax[0, 0])
+    sources = []
+    if dancer is not None:
+        sources.append(("dancer (scaled capture)", dancer, dict(color=METHOD_COLORS["dancer"], lw=1.6, alpha=0.6)))
+    if reference is not None:
+        sources.append(("task model (the methods' reference)", reference, dict(color=METHOD_COLORS["tasks"], lw=0.6)))
+    for name, p in paths.items():
+        sources.append((_label(name), p, dict(color=METHOD_COLORS.get(name, None), lw=1.0)))
+    for label, p, style in sources:
+        t = np.asarray(p["t"], float)
+        for b in _BODIES:
+            x = np.asarray(p[b], float)
+            top.plot(x[:, 0], x[:, 1], ls=_BODY_STYLE[b], **style)
+            for r in range(3):
+                ax[r, _BODIES.index(b)].plot(t, x[:, r], **style)
+    if targets:
+        for side, pts in targets.items():
+            pts = np.asarray(pts, float).reshape(-1, 2)
+            if len(pts):
+                top.plot(pts[:, 0], pts[:, 1], "x" if side == "left" else "+", color="k", ms=7, mew=1.3)
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], **style) for _, _, style in sources]
+    labels = [label for label, _, _ in sources]
+    handles += [Line2D([], [], color="0.3", ls=_BODY_STYLE[b]) for b in _BODIES]
+    labels += ["left sole", "right sole", "waist (root)"]
+    if targets:
+        handles += [Line2D([], [], ls="", marker="x", color="k"), Line2D([], [], ls="", marker="+", color="k")]
+        labels += ["left landing (task model)", "right landing (task model)"]
+    top.legend(handles, labels, fontsize=8, loc="best")
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_xlabel("x [m]")
+    top.set_ylabel("y [m]")
+    top.set_title("top view (world)")
+    top.grid(alpha=0.3)
+    names = {"left": "left sole", "right": "right sole", "waist": "waist (root)"}
+    for c, b in enumerate(_BODIES):
+        ax[0, c].set_title(names[b])
+        for r, axis in enumerate("xyz"):
+            ax[r, c].set_ylabel(f"{axis} [m]")
+            ax[r, c].grid(alpha=0.3)
+        ax[2, c].set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
     plt.close(fig)
     return Path(path)

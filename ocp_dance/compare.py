@@ -1,0 +1,549 @@
+"""The two methods side by side on one problem (``ocp-dance compare``).
+
+:func:`run_compare` recognizes the dance once (:func:`ocp_dance.pipeline.prepare`), generates
+it with both methods (:mod:`ocp_dance.runs`, into ``OUT/baseline`` and ``OUT/ocp``), executes
+each Motion in MuJoCo in every mode of :data:`SIM_MODES`, and writes into ``OUT``:
+
+* ``compare.json`` (``ocp-dance/compare@1``): per method the run's status, a summary of its
+  report, the evaluator's metrics, and per simulation mode the :class:`SimReport`; the wall
+  time of every stage;
+* ``compare.md``: one table of every evaluator and simulation metric (rows, with units; each
+  row names its key in ``compare.json``) for the baseline and the OCP (columns), then the
+  compute times; it is made from the ``compare.json`` content only (:func:`markdown`);
+* ``zmp.png`` (:func:`~ocp_dance.viz.figures.zmp_figure`), ``trajectories.png``
+  (:func:`~ocp_dance.viz.figures.trajectories`) and ``timeline.png``
+  (:func:`~ocp_dance.viz.figures.timeline`).
+
+A method that fails (the OCP without a solution, exit 3 of ``solve``) is recorded as failed and
+the comparison goes on; a robot that falls in MuJoCo is a result (fall time and reason), not
+an error.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .runs import METHODS, RunResult, run_method, write_atomic, write_json
+
+__all__ = ["FORMAT", "SIM_MODES", "Comparison", "Stages", "dancer_paths", "markdown", "motion_paths",
+           "reference_paths", "run_compare", "simulate_mode", "zmp_bounds"]
+
+FORMAT = "ocp-dance/compare@1"
+#: MuJoCo execution modes: open loop, and with the paper's §6.5 ZMP stabilizer
+SIM_MODES = ("open_loop", "stabilizer")
+#: number of numbered progress stages of :func:`run_compare`
+N_STAGES = 6
+NAMES = {"baseline": "baseline", "ocp": "OCP"}
+
+
+def _print(msg: str) -> None:
+    print(msg, flush=True)
+
+
+class Stages:
+    """Numbered progress lines ``[i/n] what``; sub-lines indented under them."""
+
+    def __init__(self, total: int, say: Callable[[str], None] | None = _print):
+        self.total, self.i, self.say = total, 0, say or (lambda s: None)
+
+    def __call__(self, what: str) -> None:
+        self.i += 1
+        self.say(f"[{self.i}/{self.total}] {what}")
+
+    def sub(self, msg: str) -> None:
+        self.say("      " + msg)
+
+
+@dataclass
+class Comparison:
+    """Result of :func:`run_compare`.
+
+    Attributes:
+        out: the output folder.
+        data: the ``compare.json`` content.
+        runs: method -> :class:`~ocp_dance.runs.RunResult`.
+        sims: method -> mode -> :class:`~ocp_dance.sim.run.SimReport` (only the modes that ran).
+        files: name -> path of every file written at the top of ``out``.
+        prep: the shared :class:`~ocp_dance.pipeline.Prepared`.
+    """
+
+    out: Path
+    data: dict
+    runs: dict[str, RunResult]
+    sims: dict[str, dict[str, Any]] = field(default_factory=dict)
+    files: dict[str, Path] = field(default_factory=dict)
+    prep: Any = None
+
+
+# ------------------------------------------------------------------------------ simulation
+def simulate_mode(motion, robot, mode: str):
+    """Execute ``motion`` in MuJoCo in ``mode`` (one of :data:`SIM_MODES`).
+
+    Returns:
+        (SimReport, None); (None, the reason) is kept for a mode that cannot run.
+    """
+    from .sim import run
+
+    if mode not in SIM_MODES:
+        raise ValueError(f"mode: expected one of {', '.join(SIM_MODES)}, got {mode!r}")
+    return run.simulate(motion, robot, stabilizer=(mode == "stabilizer")), None
+
+
+# ------------------------------------------------------------------------------ series for figures
+def zmp_bounds(polygons: list) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2), (N, 2) [m]: the smallest and largest x and y of each support hull (NaN if empty)."""
+    lo = np.full((len(polygons), 2), np.nan)
+    hi = np.full((len(polygons), 2), np.nan)
+    for k, h in enumerate(polygons):
+        h = np.asarray(h, float)
+        if h.size:
+            lo[k], hi[k] = h.min(axis=0), h.max(axis=0)
+    return lo, hi
+
+
+def motion_paths(motion, evaluation) -> dict:
+    """``t`` (N,) [s]; ``left`` / ``right`` (N, 3) [m] sole centres; ``waist`` (N, 3) [m] root position."""
+    s = evaluation.series
+    soles = {side: np.column_stack([s["sole_xyyaw"][i, :, :2], s["sole_z"][i]]) for i, side in enumerate(("left", "right"))}
+    return {"t": np.asarray(motion.t, float), **soles, "waist": np.asarray(motion.q, float)[:, :3]}
+
+
+def dancer_paths(prep) -> dict:
+    """The dancer's feet and waist in the robot's space and time base (as :func:`motion_paths`).
+
+    Horizontal positions are scaled by ``prep.scale`` about the midpoint of the dancer's initial
+    feet (where the robot starts, :func:`ocp_dance.scale.robot_sequence`); the feet's z is their
+    reference point's height above its resting level (5th percentile), scaled; the waist's z is
+    the robot's ``h_w`` plus the scaled change of the dancer's pelvis height from its initial
+    value; times are shifted by the lead-in. The robot's own foot spacing is not applied, so
+    the dancer's feet run a few cm wider or narrower than the robot's.
+    """
+    from .mocap.markers import resolve_markers
+
+    rec, sc = prep.recognition, float(prep.scale)
+    ini = rec.tasks.initial
+    mid = 0.5 * (np.asarray(ini["left_sole"], float)[:2] + np.asarray(ini["right_sole"], float)[:2])
+
+    def xy(p):
+        return mid + sc * (np.asarray(p, float)[:, :2] - mid)
+
+    out = {"t": np.asarray(rec.times, float) + prep.lead_s}
+    for side in ("left", "right"):
+        r = np.asarray(rec.ref[side], float)
+        out[side] = np.column_stack([xy(r), sc * (r[:, 2] - np.nanpercentile(r[:, 2], 5))])
+    pel = resolve_markers(prep.capture, prep.problem.markers).points(prep.capture, "pelvis")
+    z = prep.robot.execution.h_w + sc * (np.asarray(rec.waist_height, float) - float(ini["waist_height"]))
+    out["waist"] = np.column_stack([xy(pel), z])
+    return out
+
+
+def reference_paths(prep, t: np.ndarray) -> tuple[dict, dict]:
+    """The task model's reference (the paper's task processors, §5.3, on ``prep.tasks``) on ``t``,
+    as :func:`motion_paths`, and the STEPs' landing positions ``{"left": (K, 2), "right": (K, 2)}``."""
+    from .baseline.processors import compose, support_phases, task_trajectories
+
+    tr = task_trajectories(prep.tasks, prep.robot.execution, t)
+    ref = {"t": t, "left": tr.sole_pos["left"], "right": tr.sole_pos["right"],
+           "waist": np.column_stack([tr.waist_xy, tr.waist_z])}
+    targets: dict[str, list] = {"left": [], "right": []}
+    for ph in support_phases(prep.tasks):
+        if ph.is_step:
+            st = ph.task
+            targets[st.foot].append(compose(ph.feet[("left", "right").index(st.support)], st.r_f)[:2])
+    return ref, {k: np.asarray(v, float).reshape(-1, 2) for k, v in targets.items()}
+
+
+def window_truth(truth, start_s: float | None, end_s: float | None):
+    """The ground-truth tasks inside the capture window ``[start_s, end_s]``, re-based to its start
+    (as :meth:`Capture.window` re-bases the capture), or ``truth`` itself without a window."""
+    import copy
+
+    if truth is None or (start_s is None and end_s is None):
+        return truth
+    a = start_s or 0.0
+    b = math.inf if end_s is None else end_s
+    out = copy.deepcopy(truth)
+    keep = []
+    for task in out.tasks:
+        if task.t0 < a - 1e-9 or task.tf > b + 1e-9:
+            continue
+        task.t0 -= a
+        task.tf -= a
+        if hasattr(task, "t1") and task.t1 is not None:
+            task.t1 -= a
+        mid = getattr(task, "mid", None)
+        if mid is not None:
+            mid.t1 -= a
+        keep.append(task)
+    out.tasks = keep
+    return out
+
+
+# ------------------------------------------------------------------------------ the comparison
+def _summary(run: RunResult) -> dict:
+    r = run.report
+    if run.method == "baseline":
+        return {"faults_before": sum(r.get("faults_before", {}).values()), "faults_after": sum(r.get("faults_after", {}).values()),
+                "faults_after_by_kind": r.get("faults_after", {}), "rule_firings": len(r.get("refinement_log", [])),
+                "rounds": len(r.get("rounds", []))}
+    worst = max((v for v in (r.get("violations") or {}).values() if v is not None), default=None)
+    return {"success": r.get("success"), "status": r.get("status"), "iterations": r.get("iterations"),
+            "n_knots": r.get("n_knots"), "windows": len(r.get("windows") or []), "violated": ", ".join(r.get("violated") or []) or "none",
+            "violation_max": worst, "build_s": r.get("timings_s", {}).get("build_s"),
+            "solve_s": r.get("timings_s", {}).get("solve_s")}
+
+
+def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = _print, stages: Stages | None = None,
+                truth=None) -> Comparison:
+    """Recognize once, run both methods, simulate each Motion in every mode, write the comparison.
+
+    Args:
+        prob: a :class:`~ocp_dance.problem.Problem`.
+        out: output folder (``baseline/`` and ``ocp/`` are made in it).
+        progress: callable(str) for progress lines, or None.
+        stages: numbered stages to continue (the demo numbers its own around these
+            :data:`N_STAGES`), default a new one.
+        truth: the synthetic dancer's ground truth (whole dance) for the timeline, or None
+            (then regenerated for a synthetic capture).
+
+    Returns:
+        :class:`Comparison`. Input errors raise :class:`~ocp_dance.errors.OcpDanceError`;
+        a failed method or a fall does not.
+    """
+    from .pipeline import prepare
+
+    out = Path(out)
+    st = stages or Stages(N_STAGES, progress)
+    sub = st.sub
+    t_all = time.perf_counter()
+    timings: dict[str, Any] = {}
+
+    st(f"recognition: {prob.path} ({prob.capture if prob.capture == 'synthetic' else Path(prob.capture).name}, robot {prob.robot})")
+    t0 = time.perf_counter()
+    prep = prepare(prob, progress=sub)
+    timings["prepare_s"] = time.perf_counter() - t0
+
+    runs: dict[str, RunResult] = {}
+    for method in METHODS:
+        st(f"{NAMES[method]}: generation -> {out / method}")
+        kw = {"baseline_motion": runs["baseline"].motion} if method == "ocp" and "baseline" in runs else {}
+        runs[method] = run_method(method, prob, out / method, prep=prep, progress=sub, **kw)
+        if not runs[method].ok:
+            sub(f"{NAMES[method]} FAILED: {runs[method].error}; the comparison goes on without its motion")
+        timings[method] = {k: v for k, v in runs[method].timings.items() if k != "prepare_s"}
+
+    st("MuJoCo execution: " + ", ".join(m.replace("_", " ") for m in SIM_MODES) + " for each motion")
+    sims: dict[str, dict[str, Any]] = {}
+    sim_rows: dict[str, dict[str, dict]] = {}
+    timings["simulation_s"] = {}
+    for method, run in runs.items():
+        sims[method], sim_rows[method], timings["simulation_s"][method] = {}, {}, {}
+        for mode in SIM_MODES:
+            if run.motion is None:
+                sim_rows[method][mode] = {"status": "no motion"}
+                continue
+            t0 = time.perf_counter()
+            try:
+                rep, why = simulate_mode(run.motion, prep.robot, mode)
+            except Exception as e:  # a crash of one execution must not lose the others
+                rep, why = None, f"error: {type(e).__name__}: {e}"
+            wall = time.perf_counter() - t0
+            if rep is None:
+                sim_rows[method][mode] = {"status": "not run", "reason": why}
+                sub(f"{NAMES[method]} {mode.replace('_', ' ')}: {why}")
+                continue
+            timings["simulation_s"][method][mode] = wall
+            sims[method][mode] = rep
+            sim_rows[method][mode] = {"status": "ok", "wall_s": wall, "report": rep.as_dict()}
+            sub(f"{NAMES[method]} {mode.replace('_', ' ')}: "
+                + ("completed" if rep.completed else f"FELL at {rep.fall_t_s:.2f} s ({rep.fall_reason})")
+                + f" in {wall:.1f} s")
+
+    st("figures: zmp.png, trajectories.png, timeline.png")
+    t0 = time.perf_counter()
+    if truth is None and prob.capture == "synthetic":
+        from .mocap.synth import synthesize
+
+        truth = synthesize(seed=prob.seed)[1]
+    files = write_figures(out, prep, runs, sims, truth=window_truth(truth, prob.start_s, prob.end_s))
+    timings["figures_s"] = time.perf_counter() - t0
+
+    st("tables: compare.json, compare.md")
+    files["json"], files["md"] = out / "compare.json", out / "compare.md"
+    timings["total_s"] = time.perf_counter() - t_all
+    data = {
+        "format": FORMAT,
+        "problem": {"path": str(prob.path), "name": prob.name, "capture": prob.capture, "seed": prob.seed,
+                    "robot": prep.robot.name, "start_s": prob.start_s, "end_s": prob.end_s},
+        "recognition": {"counts": prep.recognition.tasks.counts(), "warnings": list(prep.recognition.warnings),
+                        "scale": prep.scale, "dancer_leg_m": prep.dancer_leg_m, "lead_s": prep.lead_s,
+                        "timings_s": dict(prep.timings)},
+        "methods": {m: {"ok": r.ok, "exit_code": r.code, "error": r.error, "folder": m,
+                        "files": {k: str(p) for k, p in r.paths.items()}, "summary": _summary(r),
+                        "evaluation": r.evaluation.metrics if r.evaluation is not None else None,
+                        "simulation": sim_rows[m]}
+                    for m, r in runs.items()},
+        "sim_modes": list(SIM_MODES),
+        "timings_s": timings,
+        "files": {k: str(p) for k, p in files.items()},
+    }
+    write_json(files["json"], data)
+    write_atomic(files["md"], lambda p: p.write_text(markdown(data)))
+    return Comparison(out, data, runs, sims, files, prep)
+
+
+def write_figures(out: Path, prep, runs: dict[str, RunResult], sims: dict, truth=None) -> dict[str, Path]:
+    """``zmp.png``, ``trajectories.png`` and ``timeline.png`` into ``out``; returns name -> path."""
+    from .viz import figures
+
+    ok = {m: r for m, r in runs.items() if r.ok}
+    label = f"{prep.problem.name} ({prep.robot.name})"
+    zr = {}
+    for m, r in runs.items():
+        if not r.ok:
+            zr[m] = {"error": f"no motion ({r.error})"}
+            continue
+        s = r.evaluation.series
+        lo, hi = zmp_bounds(s["polygons"])
+        measured = {mode: {"t": rep.series.get("t", []), "zmp": rep.series.get("zmp", np.zeros((0, 2))),
+                           "fall_t_s": rep.fall_t_s}
+                    for mode, rep in sims.get(m, {}).items() if getattr(rep, "series", None)}
+        zr[m] = {"t": s["t"], "zmp": s["zmp"], "lo": lo, "hi": hi, "zmp_ref": s["zmp_ref"], "measured": measured}
+    files = {"zmp": out / "zmp.png", "trajectories": out / "trajectories.png", "timeline": out / "timeline.png"}
+    write_atomic(files["zmp"], lambda p: figures.zmp_figure(
+        zr, p, title=f"{label}: ZMP against the support polygon's x and y extent"))
+    paths = {m: motion_paths(r.motion, r.evaluation) for m, r in ok.items()}
+    t = next(iter(paths.values()))["t"] if paths else np.arange(0.0, prep.upper_t[-1] + 1e-9, prep.robot.execution.dt)
+    ref, targets = reference_paths(prep, t)
+    write_atomic(files["trajectories"], lambda p: figures.trajectories(
+        paths, p, dancer=dancer_paths(prep), reference=ref, targets=targets,
+        title=f"{label}: feet and waist, robot space (dancer scaled by {prep.scale:.3f}, shifted by the {prep.lead_s:g} s lead-in)"))
+    write_atomic(files["timeline"], lambda p: figures.timeline(prep.recognition, p, truth=truth))
+    return files
+
+
+def summary_lines(cmp: Comparison) -> list[str]:
+    """The closing summary: per method its result, ZMP margin and MuJoCo outcome per mode; the files."""
+    lines = []
+    for m, r in cmp.runs.items():
+        if not r.ok:
+            lines.append(f"{NAMES[m]}: FAILED (exit {r.code}): {r.error}")
+            continue
+        ev = r.evaluation.metrics
+        zm = ev.get("zmp_margin_min_m")
+        parts = [f"ZMP margin min {zm * 1e3:.1f} mm" if zm is not None else "ZMP margin n/a",
+                 f"{ev.get('joint_pos_violations')} joint limit violations"]
+        for mode in SIM_MODES:
+            row = cmp.data["methods"][m]["simulation"].get(mode, {})
+            if row.get("status") != "ok":
+                parts.append(f"{mode.replace('_', ' ')}: {row.get('reason') or row.get('status')}")
+                continue
+            rep = row["report"]
+            parts.append(f"{mode.replace('_', ' ')}: " + ("completed" if rep["completed"] else
+                                                          f"fell at {rep['fall_t_s']:.2f} s ({rep['fall_reason']})"))
+        lines.append(f"{NAMES[m]}: ok, " + "; ".join(parts))
+    lines.append(f"compare in {cmp.data['timings_s']['total_s']:.1f} s")
+    lines.append("files: " + ", ".join(str(p) for p in cmp.files.values()))
+    for m, r in cmp.runs.items():
+        lines.append(f"       {NAMES[m]}: " + ", ".join(str(p) for p in r.paths.values()))
+    return lines
+
+
+# ------------------------------------------------------------------------------ markdown
+#: row labels of known keys (the key itself is shown too)
+LABELS = {
+    "zmp_margin_min_m": "ZMP margin to the support polygon, min", "zmp_margin_min_t_s": "  at",
+    "zmp_undefined_in_contact": "samples in contact with no positive vertical force",
+    "zmp_ref_err_max_m": "ZMP vs desired ZMP, max", "zmp_ref_err_rms_m": "ZMP vs desired ZMP, rms",
+    "joint_pos_violations": "joint position limit violations (samples x joints)",
+    "joint_pos_excess_max_rad": "joint position excess, max", "joint_pos_excess_joint": "  joint",
+    "joint_pos_excess_t_s": "  at", "joint_vel_ratio_max": "joint speed / limit, max",
+    "joint_vel_ratio_joint": "  joint", "joint_vel_ratio_t_s": "  at",
+    "knee_margin_min_rad": "knee angle beyond theta_s, min", "knee_margin_joint": "  joint", "knee_margin_t_s": "  at",
+    "self_collision_min_m": "self-collision distance, min", "self_collision_pair": "  pair", "self_collision_t_s": "  at",
+    "self_collision_samples": "  samples checked",
+    "support_slip_max_m": "support sole slip, max", "support_tilt_max_rad": "support sole tilt, max",
+    "support_height_max_m": "support sole height, max",
+    "landing_err_max_m": "landing position error vs the dancer, max", "landing_yaw_err_max_rad": "landing yaw error vs the dancer, max",
+    "switch_timing_err_max_s": "contact switch timing error, max", "squat_depth_err_max_m": "squat depth error, max",
+    "yaw_friction_ratio_max": "yaw moment / friction limit, max (single support)",
+    "friction_radius_m": "sole's equivalent friction radius", "mu": "friction coefficient",
+    "n_samples": "samples", "dt_s": "output step", "duration_s": "duration",
+    "support_slip_foot": "  foot", "support_slip_t_s": "  at", "support_tilt_foot": "  foot", "support_tilt_t_s": "  at",
+    "support_height_foot": "  foot", "support_height_t_s": "  at", "landing_err_step": "  STEP (index)",
+    "landing_yaw_err_step": "  STEP (index)", "switch_timing_err_t_s": "  at", "switch_timing_err_foot": "  foot",
+    "squat_depth_err_squat": "  SQUAT (index)", "yaw_friction_foot": "  foot", "yaw_friction_t_s": "  at",
+    "landing_steps": "STEPs evaluated", "contact_switches": "contact switches", "squats": "SQUATs evaluated",
+    "task_switch_count": "task contact switches", "switch_unmatched": "switches matching no task",
+    # simulation (SimReport)
+    "completed": "completed the dance", "fall_t_s": "fall time", "fall_reason": "fall reason",
+    "slip_max_m": "support slip, max", "spin_max_rad": "support spin, max",
+    "zmp_err_max_m": "measured ZMP vs desired, max", "zmp_err_rms_m": "measured ZMP vs desired, rms",
+    "tracking_err_max_rad": "joint tracking error, max", "tracking_err_rms_rad": "joint tracking error, rms",
+    "saturation_fraction": "steps with an actuator at its force limit", "real_time_factor": "real-time factor",
+    "landings": "touch-downs", "contacts": "contact intervals", "saturated_joints": "saturated joints (fraction of steps)",
+    # method summaries
+    "faults_before": "faults before refinement", "faults_after": "faults after refinement",
+    "faults_after_by_kind": "  by kind", "rule_firings": "refinement rule firings", "rounds": "refinement rounds",
+    "success": "solved", "status": "solver status", "iterations": "IPOPT iterations", "n_knots": "knots",
+    "windows": "windows", "violated": "violated constraint groups", "violation_max": "worst constraint violation",
+    "build_s": "build time", "solve_s": "solve time",
+}
+#: labels of the SimReport keys where they differ from the evaluator's of the same name
+SIM_LABELS = {"landing_err_max_m": "touch-down position error vs the plan, max", "duration_s": "duration of the motion"}
+#: evaluator rows in this order (each contract key followed by its details); keys not listed follow as found
+FIRST = (
+    "zmp_margin_min_m", "zmp_margin_min_t_s", "zmp_undefined_in_contact", "zmp_ref_err_max_m", "zmp_ref_err_rms_m",
+    "joint_pos_violations", "joint_pos_excess_max_rad", "joint_pos_excess_joint", "joint_pos_excess_t_s",
+    "joint_vel_ratio_max", "joint_vel_ratio_joint", "joint_vel_ratio_t_s",
+    "knee_margin_min_rad", "knee_margin_joint", "knee_margin_t_s",
+    "self_collision_min_m", "self_collision_pair", "self_collision_t_s", "self_collision_samples",
+    "support_slip_max_m", "support_slip_foot", "support_slip_t_s",
+    "support_tilt_max_rad", "support_tilt_foot", "support_tilt_t_s",
+    "support_height_max_m", "support_height_foot", "support_height_t_s",
+    "landing_err_max_m", "landing_err_step", "landing_yaw_err_max_rad", "landing_yaw_err_step", "landing_steps",
+    "switch_timing_err_max_s", "switch_timing_err_t_s", "switch_timing_err_foot", "contact_switches",
+    "task_switch_count", "switch_unmatched",
+    "squat_depth_err_max_m", "squat_depth_err_squat", "squats",
+    "yaw_friction_ratio_max", "yaw_friction_foot", "yaw_friction_t_s", "friction_radius_m", "mu",
+    "n_samples", "dt_s", "duration_s",
+)
+SKIP = {"robot", "method", "motion_path", "tasks_path"}
+
+
+def unit(key: str) -> tuple[str, float, str]:
+    """(unit shown, factor from the JSON's SI value, number format) of a metric key, from its suffix."""
+    if key.endswith("_m"):
+        return "mm", 1e3, ".2f"
+    if key.endswith("_rad"):
+        return "deg", 180.0 / math.pi, ".2f"
+    if key.endswith("_s"):
+        return "s", 1.0, ".3f"
+    return "", 1.0, ".4g"
+
+
+def _num(x: float, fmt: str = ".4g") -> str:
+    if not math.isfinite(x):
+        return str(x)
+    return f"{x:{fmt}}"
+
+
+def cell(key: str, v: Any) -> str:
+    """A table cell of value ``v`` of metric ``key`` (converted by :func:`unit`)."""
+    _, f, fmt = unit(key)
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return _num(v * f, fmt)
+    if isinstance(v, str):
+        return v.replace("|", "\\|") or "—"
+    if isinstance(v, (list, tuple)):
+        if v and all(isinstance(x, str) for x in v):
+            return " / ".join(v)
+        return str(len(v))
+    if isinstance(v, dict):
+        if not v:
+            return "none"
+        items = sorted(v.items(), key=lambda kv: -kv[1] if isinstance(kv[1], (int, float)) else 0)
+        shown = ", ".join(f"{k} {_num(x) if isinstance(x, float) else x}" for k, x in items[:3])
+        return shown + (f" (+{len(v) - 3})" if len(v) > 3 else "")
+    return str(v)
+
+
+def _label(key: str) -> str:
+    return LABELS.get(key, key.replace("_", " "))
+
+
+def _unit_shown(key: str, values: list) -> str:
+    if any(isinstance(v, list) and not (v and all(isinstance(x, str) for x in v)) for v in values):
+        return "count"
+    if any(isinstance(v, (str, bool, dict)) and v != "—" for v in values):
+        return ""
+    return unit(key)[0]
+
+
+def markdown(data: dict) -> str:
+    """``compare.md`` from the ``compare.json`` content: one metric table (baseline | OCP), then the
+    compute times. Every metric row names its path in ``compare.json`` under ``methods.<method>``."""
+    methods = [m for m in METHODS if m in data["methods"]]
+    M = data["methods"]
+    prob = data["problem"]
+    rec = data["recognition"]
+    c = rec["counts"]
+    win = ""
+    if prob.get("start_s") is not None or prob.get("end_s") is not None:
+        win = f", window {prob.get('start_s') or 0:g}–{prob['end_s'] if prob.get('end_s') is not None else 'end'} s"
+    lines = [f"# {prob['name']}: baseline vs OCP on {prob['robot']}", "",
+             f"Problem `{prob['path']}` (capture {prob['capture']}"
+             + (f" seed {prob['seed']}" if prob["capture"] == "synthetic" else "") + f"{win}); "
+             f"recognized {c['STEP']} STEPs ({c['STEP_mid']} with mid-point), {c['SQUAT']} SQUATs; "
+             f"scale {rec['scale']:.3f}, lead-in/out {rec['lead_s']:g} s. "
+             "Evaluator metrics on the dense output of each method; MuJoCo figures per execution mode "
+             "(a fall is a result: its time and reason are given). Units: SI values of `compare.json` "
+             "shown in mm and deg.", ""]
+    head = "| metric (`compare.json` key under `methods.<method>`) | unit | " + " | ".join(NAMES[m] for m in methods) + " |"
+    lines += [head, "|---|---|" + "---|" * len(methods)]
+
+    def row(label: str, path: str, key: str, values: list) -> None:
+        lines.append(f"| {label} (`{path}`) | {_unit_shown(key, values)} | " + " | ".join(cell(key, v) for v in values) + " |")
+
+    def section(title: str) -> None:
+        lines.append(f"| **{title}** | | " + " | ".join("" for _ in methods) + " |")
+
+    section("result")
+    lines.append("| result (`exit_code`) | | " + " | ".join(
+        "ok" if M[m]["ok"] else f"FAILED (exit {M[m]['exit_code']}): {cell('error', M[m]['error'])}" for m in methods) + " |")
+    keys: list[str] = []
+    for m in methods:
+        for k in M[m]["summary"]:
+            if k not in keys:
+                keys.append(k)
+    for k in keys:
+        vals = [M[m]["summary"].get(k) if k in M[m]["summary"] else "—" for m in methods]
+        row(_label(k), f"summary.{k}", k, vals)
+
+    section("evaluator (dense output)")
+    evs = [M[m]["evaluation"] or {} for m in methods]
+    keys = [k for k in FIRST if any(k in ev for ev in evs)]
+    for ev in evs:
+        keys += [k for k in ev if k not in keys and k not in SKIP]
+    for k in keys:
+        row(_label(k), f"evaluation.{k}", k, [ev.get(k, "—") if k in ev else "—" for ev in evs])
+
+    for mode in data.get("sim_modes", SIM_MODES):
+        section(f"MuJoCo, {mode.replace('_', ' ')}")
+        runs = [M[m]["simulation"].get(mode, {"status": "not run"}) for m in methods]
+        lines.append(f"| status (`simulation.{mode}.status`) | | " + " | ".join(
+            r["status"] + (f": {cell('reason', r['reason'])}" if r.get("reason") else "") for r in runs) + " |")
+        keys = []
+        for r in runs:
+            for k in r.get("report", {}):
+                if k not in keys:
+                    keys.append(k)
+        for k in keys:
+            vals = [r["report"].get(k) if "report" in r else "—" for r in runs]
+            row(SIM_LABELS.get(k) or _label(k), f"simulation.{mode}.report.{k}", k, vals)
+
+    T = data["timings_s"]
+    lines += ["", "Compute time (wall clock, this machine):", "", "| stage | time [s] |", "|---|---|",
+              f"| recognition: capture, tasks, scale, upper body (shared by both methods) | {T['prepare_s']:.1f} |"]
+    for m in methods:
+        tm = T.get(m, {})
+        lines.append(f"| {NAMES[m]}: generation | {tm.get('generation_s', float('nan')):.1f} |")
+        if "evaluation_s" in tm:
+            lines.append(f"| {NAMES[m]}: evaluation | {tm['evaluation_s']:.1f} |")
+    for m in methods:
+        for mode, s in T.get("simulation_s", {}).get(m, {}).items():
+            lines.append(f"| {NAMES[m]}: MuJoCo {mode.replace('_', ' ')} | {s:.1f} |")
+    lines += [f"| figures | {T['figures_s']:.1f} |", f"| total | {T['total_s']:.1f} |", ""]
+    return "\n".join(lines)

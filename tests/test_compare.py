@@ -1,0 +1,282 @@
+"""`ocp-dance compare` on a short window of the synthetic dancer: both methods, both MuJoCo modes,
+the table made from compare.json's values, the figures; a failed OCP is recorded, not fatal."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+from ocp_dance.cli import main
+from ocp_dance.compare import SIM_MODES, simulate_mode, window_truth
+from test_figures import assert_picture
+
+# 2 s of capture: one left STEP between two STANDs (5 s of motion with the lead-in and -out);
+# the baseline's refinement rounds and the OCP's knots kept few for the CI budget
+SHORT = ('capture = "synthetic"\nseed = 1\nrobot = "talos"\nend_s = 2.0\n'
+         '[baseline]\nmax_rounds = 3\n[ocp]\ndt_ocp = 0.05\n')
+METHODS = ("baseline", "ocp")
+FACTOR = {"mm": 1e3, "deg": 180 / math.pi, "s": 1.0, "": 1.0, "count": 1.0}
+
+
+def recording_simulate(calls: list):
+    """The real ``simulate``, recording (method, stabilizer) of each call."""
+    from ocp_dance.sim import run
+
+    real = run.simulate
+
+    def simulate(motion, robot, stabilizer=False, **kw):
+        calls.append((motion.method, stabilizer))
+        return real(motion, robot, stabilizer=stabilizer, **kw)
+
+    return simulate
+
+
+def run_cli(*argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main([str(a) for a in argv])
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def short(tmp_path_factory):
+    d = tmp_path_factory.mktemp("compare")
+    prob = d / "short.toml"
+    prob.write_text(SHORT)
+    calls: list = []
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("ocp_dance.sim.run.simulate", recording_simulate(calls))
+        code, out, err = run_cli("compare", prob, "--out", d / "out")
+    return {"dir": d / "out", "code": code, "stdout": out, "stderr": err, "calls": calls, "problem": prob}
+
+
+def table_rows(md: str) -> dict[str, list[str]]:
+    """`key path` -> [unit, baseline cell, OCP cell] of the metric table of compare.md."""
+    rows = {}
+    for line in md.splitlines():
+        m = re.match(r"\| .*?\(`([^`]+)`\) \|(.*)\|$", line)
+        if m:
+            rows[m.group(1)] = [c.strip() for c in re.split(r"(?<!\\)\|", m.group(2))]
+    return rows
+
+
+MISSING = object()
+
+
+def lookup(method_data: dict, path: str):
+    """The value at a dotted path of one method's compare.json entry (MISSING if absent)."""
+    v = method_data
+    for part in path.split("."):
+        if not isinstance(v, dict) or part not in v:
+            return MISSING
+        v = v[part]
+    return v
+
+
+def check_cell(cell: str, unit: str, v, where: str):
+    """The cell shows value v (SI, from compare.json) in the row's unit, to its printed precision."""
+    if v is MISSING:
+        assert cell == "—", where
+    elif v is None:
+        assert cell == "n/a", where
+    elif isinstance(v, bool):
+        assert cell == ("yes" if v else "no"), where
+    elif isinstance(v, (int, float)):
+        x = float(cell)
+        digits = len(cell.split(".")[1]) if "." in cell and "e" not in cell else None
+        tol = 0.51 * 10 ** -digits if digits is not None else 1e-3 * abs(x)
+        assert abs(x - v * FACTOR[unit]) <= tol + 1e-12, (where, cell, v, unit)
+    elif isinstance(v, list):
+        if v and all(isinstance(s, str) for s in v):
+            assert cell == " / ".join(v), where
+        else:
+            assert cell == str(len(v)) and unit == "count", where
+    elif isinstance(v, str):
+        assert cell == (v.replace("|", "\\|") or "—"), where
+
+
+def test_compare_writes_both_methods_and_modes(short):
+    """Exit 0; the solve outputs of both methods in their folders; compare.json has both methods,
+    each executed in both modes (the simulator called once per method and mode); progress is
+    numbered and the summary names the files."""
+    d = short["dir"]
+    assert short["code"] == 0, short["stderr"]
+    for m in METHODS:
+        for f in ("motion.npz", "tasks.json", "tasks_refined.json", "report.json"):
+            assert (d / m / f).is_file(), (m, f)
+    data = json.loads((d / "compare.json").read_text())
+    assert data["format"] == "ocp-dance/compare@1" and data["sim_modes"] == list(SIM_MODES)
+    assert set(data["methods"]) == set(METHODS)
+    for m in METHODS:
+        md = data["methods"][m]
+        assert md["ok"] and md["exit_code"] == 0 and md["error"] is None
+        # the evaluator's metrics are those of the method's own report
+        assert md["evaluation"] == json.loads((d / m / "report.json").read_text())["evaluation"]
+        for mode in SIM_MODES:
+            s = md["simulation"][mode]
+            assert s["status"] == "ok", (m, mode, s)
+            assert isinstance(s["report"]["completed"], bool) and s["report"]["duration_s"] > 4.0
+    assert sorted(short["calls"]) == sorted((m, mode == "stabilizer") for m in METHODS for mode in SIM_MODES)
+    t = data["timings_s"]
+    assert t["prepare_s"] > 0 and t["figures_s"] > 0 and t["total_s"] >= t["prepare_s"]
+    for m in METHODS:
+        assert t[m]["generation_s"] > 0 and t[m]["evaluation_s"] > 0
+        assert set(t["simulation_s"][m]) == set(SIM_MODES)
+    out = short["stdout"]
+    for i in range(1, 7):
+        assert f"[{i}/6]" in out
+    files_line = next(line for line in out.splitlines() if line.startswith("files:"))
+    for f in ("compare.md", "compare.json", "zmp.png", "trajectories.png", "timeline.png"):
+        assert f in files_line
+
+
+def test_table_shows_the_json_values(short):
+    """compare.md's metric table has one row per evaluator metric and per simulation metric and
+    mode, and each cell is compare.json's value converted to the row's unit; the time table
+    shows compare.json's stage times."""
+    d = short["dir"]
+    data = json.loads((d / "compare.json").read_text())
+    md = (d / "compare.md").read_text()
+    assert md.count("| metric (") == 1  # ONE metric table
+    rows = table_rows(md)
+    head = next(line for line in md.splitlines() if line.startswith("| metric"))
+    assert head.rstrip(" |").endswith("baseline | OCP")
+    for m in METHODS:
+        ev = data["methods"][m]["evaluation"]
+        for k, v in ev.items():
+            if k in ("robot", "method"):
+                continue
+            assert f"evaluation.{k}" in rows, k
+        for mode in SIM_MODES:
+            for k in data["methods"][m]["simulation"][mode]["report"]:
+                assert f"simulation.{mode}.report.{k}" in rows, (mode, k)
+    checked = 0
+    for path, (unit, *cells) in rows.items():
+        if path == "exit_code":
+            assert cells == ["ok", "ok"]
+            continue
+        for m, cell in zip(METHODS, cells):
+            v = lookup(data["methods"][m], path)
+            if isinstance(v, dict):
+                continue  # shown as its largest entries
+            check_cell(cell, unit, v, f"{m} {path}")
+            checked += 1
+    assert checked > 100
+    # spot checks against the evaluator's and the simulator's keys, in the units shown
+    zm = rows["evaluation.zmp_margin_min_m"]
+    assert zm[0] == "mm" and abs(float(zm[1]) - 1e3 * data["methods"]["baseline"]["evaluation"]["zmp_margin_min_m"]) < 0.006
+    assert rows["simulation.open_loop.report.completed"][1] in ("yes", "no")
+    T = data["timings_s"]
+    assert f"| OCP: generation | {T['ocp']['generation_s']:.1f} |" in md
+    assert f"| baseline: MuJoCo stabilizer | {T['simulation_s']['baseline']['stabilizer']:.1f} |" in md
+    assert f"| total | {T['total_s']:.1f} |" in md
+
+
+def test_figures_are_pictures(short):
+    """zmp.png, trajectories.png and timeline.png are drawn pictures."""
+    for f in ("zmp.png", "trajectories.png", "timeline.png"):
+        assert_picture(short["dir"] / f)
+
+
+def test_ocp_failure_is_recorded_and_compare_goes_on(tmp_path):
+    """With one IPOPT iteration the OCP fails: `solve` exits 3 with one line naming the violated
+    groups and writes no motion; `compare` exits 0, records the failure in compare.json and in the
+    table, and still executes, tables and plots the baseline."""
+    prob = tmp_path / "fail.toml"
+    prob.write_text(SHORT + "max_iter = 1\n")
+    code, out, err = run_cli("solve", prob, "--method", "ocp", "--out", tmp_path / "solve")
+    assert code == 3
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ocp-dance: error: OCP failed") and "failed_iterate.npz" in lines[0]
+    assert (tmp_path / "solve" / "failed_iterate.npz").is_file() and not (tmp_path / "solve" / "motion.npz").exists()
+    assert json.loads((tmp_path / "solve" / "report.json").read_text())["success"] is False
+
+    calls: list = []
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("ocp_dance.sim.run.simulate", recording_simulate(calls))
+        code, out, err = run_cli("compare", prob, "--out", tmp_path / "cmp")
+    assert code == 0, err
+    data = json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    o = data["methods"]["ocp"]
+    assert not o["ok"] and o["exit_code"] == 3 and o["error"].startswith("OCP failed") and o["evaluation"] is None
+    assert all(o["simulation"][mode]["status"] == "no motion" for mode in SIM_MODES)
+    assert data["methods"]["baseline"]["ok"] and {c[0] for c in calls} == {"baseline"}
+    md = (tmp_path / "cmp" / "compare.md").read_text()
+    row = next(line for line in md.splitlines() if line.startswith("| result"))
+    assert "| ok | FAILED (exit 3): OCP failed" in row
+    assert table_rows(md)["evaluation.zmp_margin_min_m"][2] == "—"
+    assert "OCP: FAILED (exit 3)" in out
+    for f in ("zmp.png", "trajectories.png", "timeline.png"):
+        assert_picture(tmp_path / "cmp" / f)
+
+
+def test_simulation_modes(monkeypatch):
+    """Each mode calls the simulator with its stabilizer flag; an unknown mode is an error."""
+    from ocp_dance.sim import run
+
+    monkeypatch.setattr(run, "simulate", lambda motion, robot, stabilizer=False: (motion, robot, stabilizer))
+    assert simulate_mode("m", "r", "open_loop") == (("m", "r", False), None)
+    assert simulate_mode("m", "r", "stabilizer") == (("m", "r", True), None)
+    with pytest.raises(ValueError):
+        simulate_mode("m", "r", "closed_loop")
+
+
+def test_window_truth():
+    """The truth inside a capture window, re-based to its start like Capture.window."""
+    from ocp_dance.tasks.model import MidPoint, Squat, Stand, Step, TaskSequence
+
+    seq = TaskSequence("x", 120.0, [Stand(0.0, 1.0), Step("left", 1.0, 1.5, [0.2, 0.1], 0.0, 0.0, MidPoint(1.2, [0.1, 0.1, 0.1], [0, 0, 0])),
+                                    Stand(1.5, 3.0), Squat(1.6, 2.0, 2.4, 0.1), Step("right", 3.0, 3.5, [0.2, -0.1], 0.0, 0.0, None)],
+                       {"left_sole": [0, 0.1, 0], "right_sole": [0, -0.1, 0], "waist_height": 0.9}, {}, {})
+    assert window_truth(seq, None, None) is seq
+    w = window_truth(seq, 0.5, 3.2)
+    assert [type(t).__name__ for t in w.tasks] == ["Step", "Stand", "Squat"]
+    st = w.tasks[0]
+    assert (st.t0, st.tf, st.mid.t1) == pytest.approx((0.5, 1.0, 0.7))
+    assert (w.tasks[2].t0, w.tasks[2].t1, w.tasks[2].tf) == pytest.approx((1.1, 1.5, 1.9))
+    assert seq.tasks[1].t0 == 1.0  # the original is left alone
+
+
+def test_dancer_in_robot_space(short):
+    """The dancer's feet in robot space start at the robot's initial feet midpoint (give or take
+    the foot spacing) and the swing foot ends its STEP near the task model's landing target."""
+    from ocp_dance.compare import dancer_paths, reference_paths
+    from ocp_dance.pipeline import prepare
+    from ocp_dance.problem import load_problem
+
+    prep = prepare(load_problem(short["problem"]))
+    dp = dancer_paths(prep)
+    ini = prep.tasks.initial
+    mid = 0.5 * (np.add(ini["left_sole"][:2], ini["right_sole"][:2]))
+    k0 = 0
+    np.testing.assert_allclose(0.5 * (dp["left"][k0, :2] + dp["right"][k0, :2]), mid, atol=0.02)
+    assert np.nanmax(np.abs(dp["right"][:, 2])) < 0.02 and np.nanmax(dp["left"][:, 2]) > 0.02  # the left foot steps
+    step = prep.tasks.steps[0]
+    ref, targets = reference_paths(prep, np.arange(0.0, 5.0, 0.01))
+    k = int(np.argmin(np.abs(dp["t"] - (step.tf + 0.1))))
+    assert np.linalg.norm(dp["left"][k, :2] - targets["left"][0]) < 0.03
+    assert dp["waist"][0, 2] == pytest.approx(prep.robot.execution.h_w, abs=0.01)
+    np.testing.assert_allclose(ref["left"][-1, :2], targets["left"][0], atol=1e-9)
+
+
+def test_bad_input_is_one_line(tmp_path):
+    """A missing or bad problem file is one line and exit 2 for compare and demo; the demo refuses
+    a capture file."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text('capture = "synthetic"\nbogus = 1\n')
+    cap = tmp_path / "x.c3d"
+    cap.write_bytes(b"")
+    real = tmp_path / "real.toml"
+    real.write_text('capture = "x.c3d"\n')
+    for argv, needle in ((["compare", tmp_path / "nope.toml"], "nope.toml"), (["compare", bad], "bogus"),
+                         (["demo", "--problem", tmp_path / "nope.toml", "--out", tmp_path / "d"], "nope.toml"),
+                         (["demo", "--problem", real, "--out", tmp_path / "d"], "synthetic")):
+        code, out, err = run_cli(*argv)
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and needle in lines[0] and "Traceback" not in err, (argv, err)
