@@ -378,7 +378,9 @@ LABELS = {
     "support_slip_foot": "  foot", "support_slip_t_s": "  at", "support_tilt_foot": "  foot", "support_tilt_t_s": "  at",
     "support_height_foot": "  foot", "support_height_t_s": "  at", "landing_err_step": "  STEP (index)",
     "landing_yaw_err_step": "  STEP (index)", "switch_timing_err_t_s": "  at", "switch_timing_err_foot": "  foot",
-    "squat_depth_err_squat": "  SQUAT (index)", "yaw_friction_foot": "  foot", "yaw_friction_t_s": "  at",
+    "squat_depth_err_squat": "  SQUAT (index)",
+    "torque_ratio_max": "joint torque / effort limit, max (inverse dynamics)", "torque_ratio_joint": "  joint",
+    "torque_ratio_t_s": "  at", "torque_over_limit_fraction": "samples with a joint torque over its limit", "yaw_friction_foot": "  foot", "yaw_friction_t_s": "  at",
     "landing_steps": "STEPs evaluated", "contact_switches": "contact switches", "squats": "SQUATs evaluated",
     "task_switch_count": "task contact switches", "switch_unmatched": "switches matching no task",
     # simulation (SimReport)
@@ -396,7 +398,8 @@ LABELS = {
     "build_s": "build time", "solve_s": "solve time",
 }
 #: labels of the SimReport keys where they differ from the evaluator's of the same name
-SIM_LABELS = {"landing_err_max_m": "touch-down position error vs the plan, max", "duration_s": "duration of the motion"}
+SIM_LABELS = {"landing_err_max_m": "touch-down position error vs the plan, max", "duration_s": "duration of the motion",
+              "torque_ratio_max": "feed-forward torque / effort limit, max"}
 #: evaluator rows in this order (each contract key followed by its details); keys not listed follow as found
 FIRST = (
     "zmp_margin_min_m", "zmp_margin_min_t_s", "zmp_undefined_in_contact", "zmp_ref_err_max_m", "zmp_ref_err_rms_m",
@@ -412,6 +415,7 @@ FIRST = (
     "task_switch_count", "switch_unmatched",
     "squat_depth_err_max_m", "squat_depth_err_squat", "squats",
     "yaw_friction_ratio_max", "yaw_friction_foot", "yaw_friction_t_s", "friction_radius_m", "mu",
+    "torque_ratio_max", "torque_ratio_joint", "torque_ratio_t_s", "torque_over_limit_fraction",
     "n_samples", "dt_s", "duration_s",
 )
 SKIP = {"robot", "method", "motion_path", "tasks_path"}
