@@ -161,7 +161,7 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    """`simulate MOTION`: open-loop execution in MuJoCo (:func:`ocp_dance.sim.run.simulate`)."""
+    """`simulate MOTION [--stabilizer]`: execution in MuJoCo (:func:`ocp_dance.sim.run.simulate`)."""
     import numpy as np
 
     from .motion import Motion
@@ -174,12 +174,13 @@ def cmd_simulate(args) -> int:
         from .errors import InputError
 
         raise InputError(args.motion, "q", f"{robot.nq} columns for {robot.name}, got {motion.q.shape[1]}")
-    rep = simulate(motion, robot)
+    rep = simulate(motion, robot, stabilizer=args.stabilizer)
     d = rep.as_dict()
     if args.json:
         print(json.dumps(d, indent=1, default=json_default))
         return 0
-    _say(f"{args.motion}: {robot.name}, {rep.duration_s:.2f} s open loop in MuJoCo "
+    mode = "with the stabilizer" if args.stabilizer else "open loop"
+    _say(f"{args.motion}: {robot.name}, {rep.duration_s:.2f} s {mode} in MuJoCo "
          f"({rep.real_time_factor:.1f}x real time)")
     _say("  completed" if rep.completed else f"  FELL at {rep.fall_t_s:.3f} s: {rep.fall_reason}")
     _say(f"  support slip max   {rep.slip_max_m * 1e3:.1f} mm, spin {np.degrees(rep.spin_max_rad):.2f} deg")
@@ -188,7 +189,10 @@ def cmd_simulate(args) -> int:
     if rep.zmp_err_max_m is not None:
         _say(f"  ZMP vs reference   max {rep.zmp_err_max_m * 1e3:.1f} mm, rms {rep.zmp_err_rms_m * 1e3:.1f} mm")
     _say(f"  joint tracking     max {rep.tracking_err_max_rad:.3f} rad, rms {rep.tracking_err_rms_rad:.4f} rad")
-    _say(f"  saturation         {100 * rep.saturation_fraction:.1f} % of steps")
+    sat = ", ".join(f"{n} {100 * f:.1f} %" for n, f in sorted(rep.saturated_joints.items(), key=lambda x: -x[1])[:3])
+    _say(f"  saturation         {100 * rep.saturation_fraction:.1f} % of steps" + (f" ({sat})" if sat else ""))
+    if rep.torque_ratio_max is not None:
+        _say(f"  torque needed      {rep.torque_ratio_max:.2f} of the effort limit at most ({rep.torque_ratio_joint})")
     return 0
 
 
@@ -230,13 +234,8 @@ def _demo_problem(args):
 
 def _write_viewer(out: Path, say) -> Path | None:
     """The HTML viewer of the OCP's motion beside the baseline's (the baseline's alone if the OCP failed)."""
-    try:
-        from .viz.view import write_html
-    except ModuleNotFoundError as e:
-        if e.name != "ocp_dance.viz.view":
-            raise
-        say("      the viewer is not available yet (ocp_dance.viz.view); skipped")
-        return None
+    from .viz.view import write_html
+
     main_, other = out / "ocp" / "motion.npz", out / "baseline"
     if not main_.is_file():
         main_, other = out / "baseline" / "motion.npz", None
@@ -346,8 +345,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--collision-stride", type=int, default=4, help="self-collision every N samples (default 4)")
     p.set_defaults(func=cmd_evaluate)
 
-    p = sub.add_parser("simulate", help="execute a motion.npz open loop in MuJoCo and report falls, slip, tracking")
+    p = sub.add_parser("simulate", help="execute a motion.npz in MuJoCo (open loop or stabilized) and report falls, slip, tracking")
     p.add_argument("motion", help="motion.npz")
+    p.add_argument("--stabilizer", action="store_true",
+                   help="correct the horizontal waist from the measured ZMP error (paper §6.5)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=cmd_simulate)
 
@@ -357,6 +358,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-baseline", action="store_true", help="skip the baseline run")
     p.add_argument("--json", default=None, help="also write the report to this JSON file")
     p.set_defaults(func=cmd_bench)
+
+    from .viz.view import register as register_view
+
+    register_view(sub)
 
     p = sub.add_parser("robots", help="list the robots of the registry")
     p.set_defaults(func=cmd_robots)

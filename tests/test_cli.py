@@ -208,9 +208,18 @@ def test_simulate_a_standing_motion_and_bad_files(tmp_path, capsys):
     rep = json.loads(out)
     assert rep["completed"] and rep["fall_t_s"] is None and rep["slip_max_m"] < 1e-3
     code, out, err = run(capsys, "simulate", path)
-    assert code == 0 and "completed" in out
+    assert code == 0 and "completed" in out and "open loop" in out
+    code, out, err = run(capsys, "simulate", path, "--stabilizer")
+    assert code == 0 and "completed" in out and "with the stabilizer" in out
     bad = tmp_path / "bad.npz"
     bad.write_text("not a motion")
     for p in (tmp_path / "missing.npz", bad):
         code, out, err = run(capsys, "simulate", p)
         assert code == 2 and len(err.strip().splitlines()) == 1 and str(p) in err
+
+
+def test_view_is_a_subcommand_and_refuses_a_missing_motion(tmp_path, capsys):
+    page = tmp_path / "page.html"
+    code, out, err = run(capsys, "view", tmp_path / "missing.npz", "--html", page)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "missing.npz" in err
+    assert not page.exists()
