@@ -86,13 +86,13 @@ def simulate_mode(motion, robot, mode: str):
     """Execute ``motion`` in MuJoCo in ``mode`` (one of :data:`SIM_MODES`).
 
     Returns:
-        (SimReport, None); (None, the reason) is kept for a mode that cannot run.
+        the :class:`~ocp_dance.sim.run.SimReport`.
     """
     from .sim import run
 
     if mode not in SIM_MODES:
         raise ValueError(f"mode: expected one of {', '.join(SIM_MODES)}, got {mode!r}")
-    return run.simulate(motion, robot, stabilizer=(mode == "stabilizer")), None
+    return run.simulate(motion, robot, stabilizer=(mode == "stabilizer"))
 
 
 # ------------------------------------------------------------------------------ series for figures
@@ -249,15 +249,8 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
                 sim_rows[method][mode] = {"status": "no motion"}
                 continue
             t0 = time.perf_counter()
-            try:
-                rep, why = simulate_mode(run.motion, prep.robot, mode)
-            except Exception as e:  # a crash of one execution must not lose the others
-                rep, why = None, f"error: {type(e).__name__}: {e}"
+            rep = simulate_mode(run.motion, prep.robot, mode)
             wall = time.perf_counter() - t0
-            if rep is None:
-                sim_rows[method][mode] = {"status": "not run", "reason": why}
-                sub(f"{NAMES[method]} {mode.replace('_', ' ')}: {why}")
-                continue
             timings["simulation_s"][method][mode] = wall
             sims[method][mode] = rep
             sim_rows[method][mode] = {"status": "ok", "wall_s": wall, "report": rep.as_dict()}

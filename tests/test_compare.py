@@ -221,8 +221,8 @@ def test_simulation_modes(monkeypatch):
     from ocp_dance.sim import run
 
     monkeypatch.setattr(run, "simulate", lambda motion, robot, stabilizer=False: (motion, robot, stabilizer))
-    assert simulate_mode("m", "r", "open_loop") == (("m", "r", False), None)
-    assert simulate_mode("m", "r", "stabilizer") == (("m", "r", True), None)
+    assert simulate_mode("m", "r", "open_loop") == ("m", "r", False)
+    assert simulate_mode("m", "r", "stabilizer") == ("m", "r", True)
     with pytest.raises(ValueError):
         simulate_mode("m", "r", "closed_loop")
 
