@@ -1,1 +1,1 @@
-"""Figures (matplotlib, headless) and, later, the Meshcat viewer. Never imported by solvers."""
+"""Figures (matplotlib, headless) and the Meshcat viewer (:mod:`.view`). Never imported by solvers."""
