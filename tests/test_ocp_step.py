@@ -161,8 +161,9 @@ def test_unreachable_landing_fails_with_group_named(talos):
 def test_structured_derivatives_match_casadi_autodiff(talos):
     """The assembled exact Jacobian / Lagrangian Hessian equal CasADi's own (expanded SX
     AD of the whole NLP) at a random point, on a window containing lift-off and landing. The
-    Hessian leaves out, by design, the curvature of the zmp_midpoint and joint_torque_limits
-    rows: with their multipliers zero it is exact, with either nonzero it differs."""
+    Hessian leaves out, by design, the curvature of the zmp_midpoint, yaw_friction_midpoint
+    and joint_torque_limits rows: with their multipliers zero it is exact, with any of them
+    nonzero it differs."""
     import casadi as ca
 
     p = make_problem(talos, one_step(talos, 0.25), window=(0.5, 1.3), dt_ocp=0.04)
@@ -173,15 +174,15 @@ def test_structured_derivatives_match_casadi_autodiff(talos):
     x = nlp.x0 + 0.05 * rng.standard_normal(nlp.x0.shape)
     lam_f = 0.7
     lam_g = rng.standard_normal(nlp.g.numel())
-    mid, tau = nlp.g_groups["zmp_midpoint"], nlp.g_groups["joint_torque_limits"]
-    assert mid.stop > mid.start and tau.stop > tau.start
+    mid, yaw, tau = (nlp.g_groups[n] for n in ("zmp_midpoint", "yaw_friction_midpoint", "joint_torque_limits"))
+    assert mid.stop > mid.start and yaw.stop > yaw.start and tau.stop > tau.start
     lam_all = lam_g.copy()
-    lam_g[mid] = 0.0
-    lam_g[tau] = 0.0
+    for group in (mid, yaw, tau):
+        lam_g[group] = 0.0
     H_ref = ca.DM(ref.get_function("nlp_hess_l")(x, [], lam_f, lam_g)).full()
     H = ca.DM(nlp.functions["hess_lag"](x, [], lam_f, lam_g)).full()
     assert np.abs(np.triu(H) - np.triu(H_ref)).max() <= 1e-9 * max(1.0, np.abs(H_ref).max())
-    for group in (mid, tau):
+    for group in (mid, yaw, tau):
         lam_one = lam_g.copy()
         lam_one[group] = lam_all[group]
         H_with = ca.DM(ref.get_function("nlp_hess_l")(x, [], lam_f, lam_one)).full()
@@ -352,6 +353,7 @@ def test_interval_gaps_are_the_interpolants_true_end_velocity_and_acceleration(s
 
 def test_midpoint_zmp_rows_are_the_interpolants_zmp(step_problem):
     """The interval's ``zmp_midpoint`` rows are f_z (c - |R^T (zmp - sole centre)|) of the ZMP
+    (and its ``yaw_friction_midpoint`` rows lim -+ n_z, the yaw moment about the sole centre)
     of the interpolant's state at s = h/2 (free joints: integrate(q_k, d(h/2)); driven joints:
     the upper-body spline's), checked against numeric Pinocchio inverse dynamics with the
     velocity and acceleration from central differences of the interpolant."""
@@ -377,7 +379,8 @@ def test_midpoint_zmp_rows_are_the_interpolants_zmp(step_problem):
     z0[sl_s][2] += 2.5  # a stance yaw beyond 90 degrees
     gap = np.asarray(nlp.functions["interval"](z0, z1, nlp.q_nom[:, k], nlp.q_nom[:, k + 1], h,
                                                nlp.par_int[:, k])).ravel()
-    rows = gap[-8:].reshape(2, 4)
+    rows = gap[-12:-4].reshape(2, 4)
+    yaw_rows = gap[-4:].reshape(2, 2)
 
     spl = upper_body_spline(P.upper)
     cols = [list(P.robot.upper_body_joints).index(j) for j in P.driven_joints]
@@ -398,8 +401,11 @@ def test_midpoint_zmp_rows_are_the_interpolants_zmp(step_problem):
     vm = pin.difference(model, qn, qp) / (2 * e)
     am = (pin.difference(model, qm, qp) + pin.difference(model, qm, qn)) / e ** 2
     zmp = zmp_from_accelerations(model, qm, vm, am, data)
-    f_world, _ = contact_wrench(model, data, qm, vm, am)
+    f_world, n_origin = contact_wrench(model, data, qm, vm, am)
     mg = nlp.twin.mass * 9.81
+    from ocp_dance.contact import equivalent_friction_radius
+
+    lim = P.margins.yaw_friction * P.margins.mu * equivalent_friction_radius(P.robot.sole_size) * f_world[2] / mg
     L, W = P.robot.sole_size
     cx, cy = L / 2 - P.margins.cop, W / 2 - P.margins.cop
     for i in range(2):
@@ -411,6 +417,10 @@ def test_midpoint_zmp_rows_are_the_interpolants_zmp(step_problem):
         np.testing.assert_allclose(fz_rows * mg, f_world[2], rtol=1e-6)  # the vertical contact force
         np.testing.assert_allclose((r[2] + r[3]) / (2 * cy), fz_rows, rtol=1e-9)
         np.testing.assert_allclose([(r[1] - r[0]) / 2 / fz_rows, (r[3] - r[2]) / 2 / fz_rows], local, atol=2e-6)
+        # yaw_friction_midpoint: the contact moment about the vertical through the sole centre
+        p_s = np.array([s[0], s[1], 0.0])
+        n_z = (n_origin - np.cross(p_s, f_world))[2] / mg
+        np.testing.assert_allclose(yaw_rows[i], [lim - n_z, lim + n_z], atol=1e-6 * max(1.0, abs(lim)))
 
 
 def test_guess_from_a_motion_recovers_its_knot_states(step_result):

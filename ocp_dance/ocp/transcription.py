@@ -82,6 +82,8 @@ BAUMGARTE_W = 10.0
 GROUPS = {
     "integration": "C2 manifold integration gaps of q [m, rad], v [m/s, rad/s] and the root's a [m/s^2, rad/s^2]",
     "stance_hold": "stance pose s held from knot to knot except across a lift-off [m, rad]",
+    "yaw_friction_midpoint": "yaw moment of the interpolant's state at each single-support interval's midpoint "
+                             "about the support sole centre within yaw_friction mu f_z r_eq (>= 0) [m g m]",
     "zmp_midpoint": "ZMP of the interpolant at each single-support interval's midpoint inside the support sole "
                     "shrunk by margins.cop: f_z (c_x, c_y) - |R^T f_z (zmp - sole centre)| >= 0 [m g m]",
     "centroidal_dynamics": "sum of corner forces and their moments about the CoM minus the momentum rate [in m g, m g m]",
@@ -427,6 +429,8 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     single = [(k, i) for k in range(K - 1) for i in range(2) if inside[k, i] and not inside[k, 1 - i]]
     if single:
         add("zmp_midpoint", ca.vertcat(*[Gs[n_int + 6 + 4 * i:n_int + 10 + 4 * i, k] for k, i in single]), 0.0, np.inf)
+        add("yaw_friction_midpoint", ca.vertcat(*[Gs[n_int + 14 + 2 * i:n_int + 16 + 2 * i, k] for k, i in single]),
+            0.0, np.inf)
     add("centroidal_dynamics", out("dyn"), 0.0, 0.0)
     # contact: pose and velocity at the first knot of each contact run (at a landing knot the
     # groups landing_*), the stabilised sole acceleration at every contact knot; nothing that
@@ -977,7 +981,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
            ca.mtimes(Pd, pm[2 * nd:3 * nd]))
     com_m, _hm_m, hd_m = twin.com_h_hdot_fn(q_m, v_m, a_m)
     f_m = hd_m[0:3] / mg + ca.DM([0, 0, 1.0])  # contact force [in m g]
-    zmp_mid = []
+    zmp_mid, yaw_mid = [], []
     for i in range(2):
         sxy, syaw = z[3 * nv + 32 + 3 * i:3 * nv + 34 + 3 * i], z[3 * nv + 34 + 3 * i]
         n_s = hd_m[3:6] / mg + ca.cross(com_m - ca.vertcat(sxy, 0), f_m)  # moment about the sole centre
@@ -985,8 +989,10 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
         cs, sn = ca.cos(syaw), ca.sin(syaw)
         u, w = cs * rx + sn * ry, -sn * rx + cs * ry
         zmp_mid.append(ca.vertcat(cx * f_m[2] - u, cx * f_m[2] + u, cy * f_m[2] - w, cy * f_m[2] + w))
+        lim_m = M.yaw_friction * M.mu * r_eq * f_m[2]
+        yaw_mid.append(ca.vertcat(lim_m - n_s[2], lim_m + n_s[2]))
     core = ca.vertcat(err, v1 - vel_end, a1[0:6] - acc_end, hold)
-    gap = ca.vertcat(core, *zmp_mid)
+    gap = ca.vertcat(core, *zmp_mid, *yaw_mid)
     n_gap = gap.numel()
     n_int = 2 * nv + 6
     F_int = ca.Function("interval", [z, z1, qn0, qn1, hs, pm], [gap])
