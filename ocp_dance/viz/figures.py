@@ -20,6 +20,16 @@ def _plt():
 COLORS = {"left": "#1f77b4", "right": "#d62728", "STAND": "#7f7f7f", "SQUAT": "#2ca02c"}
 
 
+def _save(fig, path, title: str | None, dpi: int) -> Path:
+    """Title, lay out, write ``path`` and close the figure."""
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    _plt().close(fig)
+    return Path(path)
+
+
 def timeline(rec, path: str | Path, title: str | None = None, truth=None, span: tuple[float, float] | None = None) -> Path:
     """Task timeline like the paper's Fig. 11, over the foot and waist signals.
 
@@ -85,10 +95,7 @@ def timeline(rec, path: str | Path, title: str | None = None, truth=None, span: 
     axes[3].set_xlim(t0, t1)
     for a in axes:
         a.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path, None, dpi=110)
 
 
 def sweep_figure(rows_l: list, rows_d: list, path: str | Path, chosen: dict, title: str = "") -> Path:
@@ -116,12 +123,7 @@ def sweep_figure(rows_l: list, rows_d: list, path: str | Path, chosen: dict, tit
         b.set_title("(b) mid-points vs d_step")
     for ax in (a, b):
         ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path, title, dpi=110)
 
 
 #: line colours of the methods and of the dancer in the comparison figures
@@ -186,12 +188,7 @@ def zmp_figure(runs: dict, path: str | Path, title: str | None = None) -> Path:
                 a.legend(loc="lower left", fontsize=7, ncol=2)
         axes[1, c].set_xlabel("time [s]")
         axes[1, c].set_xlim(t[0], t[-1])
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path, title, dpi=90)
 
 
 _BODIES = ("left", "right", "waist")
@@ -260,9 +257,4 @@ def trajectories(paths: dict, path: str | Path, dancer: dict | None = None, refe
             ax[r, c].set_ylabel(f"{axis} [m]")
             ax[r, c].grid(alpha=0.3)
         ax[2, c].set_xlabel("time [s]")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path, title, dpi=90)
