@@ -258,6 +258,19 @@ def test_windows_join_c2_and_meet_every_constraint(talos):
     assert ev["landing_err_max_m"] < 0.02
 
 
+def knot_state(nlp, z, k: int):
+    """(q, v, a) of the twin model at knot k for the knot's decision values z (free joints from
+    z, driven joints from the Nlp's parameters)."""
+    model = nlp.twin.model
+    d = np.zeros(model.nv)
+    d[nlp.tv_free] = z[nlp.x_blocks["dq"][0]]
+    q = pin.integrate(model, nlp.q_nom[:, k], d)
+    v, a = nlp.vd[:, k].copy(), nlp.ad[:, k].copy()
+    v[nlp.tv_free] = z[nlp.x_blocks["v"][0]]
+    a[nlp.tv_free] = z[nlp.x_blocks["a"][0]]
+    return q, v, a
+
+
 def test_support_acceleration_is_the_baumgarte_of_the_sole_error(talos):
     """The ``support_acceleration`` residual is e'' + 2 w e' + w^2 e of the sole error e (position
     in world axes, orientation in the stance frame) along the knot's motion, with e', e''
@@ -277,12 +290,7 @@ def test_support_acceleration_is_the_baumgarte_of_the_sole_error(talos):
     z[nlp.x_blocks["s"][0]] += 0.01 * rng.standard_normal(6)  # the feet off their stance poses
     out = nlp.functions["knot"](z=z, par=nlp.par[:, k])
     model, data = nlp.twin.model, nlp.twin.model.createData()
-    d = np.zeros(model.nv)
-    d[nlp.tv_free] = z[nlp.x_blocks["dq"][0]]
-    q = pin.integrate(model, nlp.q_nom[:, k], d)
-    v, a = nlp.vd[:, k].copy(), nlp.ad[:, k].copy()
-    v[nlp.tv_free] = z[nlp.x_blocks["v"][0]]
-    a[nlp.tv_free] = z[nlp.x_blocks["a"][0]]
+    q, v, a = knot_state(nlp, z, k)
     stance = z[nlp.x_blocks["s"][0]].reshape(2, 3)
     for i, tag in enumerate("lr"):
         fid = model.getFrameId(talos.sole_frames[i])
@@ -472,12 +480,7 @@ def test_joint_torque_rows_are_pinocchio_inverse_dynamics_minus_the_corner_force
         for i in {0, 1} - set(loaded):
             z[fsl.start + 16 * i: fsl.start + 16 * i + 16] = 0.0
         out = nlp.functions["knot"](z=z, par=nlp.par[:, k])
-        d = np.zeros(model.nv)
-        d[nlp.tv_free] = z[nlp.x_blocks["dq"][0]]
-        q = pin.integrate(model, nlp.q_nom[:, k], d)
-        v, a = nlp.vd[:, k].copy(), nlp.ad[:, k].copy()
-        v[nlp.tv_free] = z[nlp.x_blocks["v"][0]]
-        a[nlp.tv_free] = z[nlp.x_blocks["a"][0]]
+        q, v, a = knot_state(nlp, z, k)
         tau = pin.rnea(model, data, q, v, a)
         pin.computeJointJacobians(model, data, q)
         stance = z[nlp.x_blocks["s"][0]].reshape(2, 3)
