@@ -128,11 +128,7 @@ def dancer_paths(prep) -> dict:
 
     rec, sc = prep.recognition, float(prep.scale)
     ini = rec.tasks.initial
-    mid = 0.5 * (np.asarray(ini["left_sole"], float)[:2] + np.asarray(ini["right_sole"], float)[:2])
-
-    def xy(p):
-        return mid + sc * (np.asarray(p, float)[:, :2] - mid)
-
+    xy = prep.robot_xy
     out = {"t": np.asarray(rec.times, float) + prep.lead_s}
     for side in ("left", "right"):
         r = np.asarray(rec.ref[side], float)

@@ -63,6 +63,14 @@ class Prepared:
     timings: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
+    def robot_xy(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) capture-frame horizontal positions in the robot's space: scaled by ``scale``
+        about the midpoint of the dancer's initial feet, where :func:`ocp_dance.scale.robot_sequence`
+        puts the robot's (the capture's own heading is kept)."""
+        ini = self.recognition.tasks.initial
+        mid = 0.5 * (np.asarray(ini["left_sole"], float)[:2] + np.asarray(ini["right_sole"], float)[:2])
+        return mid + self.scale * (np.asarray(xy, float)[..., :2] - mid)
+
 
 def load_problem_capture(problem: Problem) -> tuple[Capture, TaskSequence | None]:
     """The problem's capture (synthetic or file), windowed to start_s/end_s."""

@@ -112,7 +112,8 @@ def _dancer_markers(path: Path, motion: Motion) -> tuple[dict[str, np.ndarray], 
     Recomputed from the problem file named in ``motion.stats["problem"]`` by
     :func:`ocp_dance.pipeline.prepare` (the scale, lead-in, floor and initial feet the
     generators used); :class:`~ocp_dance.pipeline.Prepared` holds the capture in its own
-    frame, mapped here the way :func:`ocp_dance.scale.robot_sequence` maps the tasks.
+    frame, mapped by :meth:`~ocp_dance.pipeline.Prepared.robot_xy` (as
+    :func:`ocp_dance.scale.robot_sequence` maps the tasks), heights scaled above the floor.
     """
     from ..pipeline import prepare
     from ..problem import load_problem
@@ -127,13 +128,11 @@ def _dancer_markers(path: Path, motion: Motion) -> tuple[dict[str, np.ndarray], 
     prep = prepare(load_problem(name))
     if prep.robot.name != motion.robot:
         raise InputError(path, "stats.problem", f"problem {name} is for {prep.robot.name}, the motion for {motion.robot}")
-    init = prep.recognition.tasks.initial
-    centre = 0.5 * (np.asarray(init["left_sole"][:2], float) + np.asarray(init["right_sole"][:2], float))
     floor = float(prep.recognition.floor_z)
     out = {}
     for marker, p in prep.capture.points.items():
         q = np.empty_like(p)
-        q[:, :2] = centre + prep.scale * (p[:, :2] - centre)
+        q[:, :2] = prep.robot_xy(p)
         q[:, 2] = prep.scale * (p[:, 2] - floor)
         out[marker] = q
     return out, prep.capture.times + prep.lead_s
