@@ -165,11 +165,11 @@ def cmd_simulate(args) -> int:
     import numpy as np
 
     from .motion import Motion
-    from .robots.registry import load_robot
+    from .robots.registry import load_motion_robot
     from .sim.run import simulate
 
     motion = Motion.load(args.motion)
-    robot = load_robot(motion.robot)
+    robot = load_motion_robot(motion)
     if motion.q.shape[1] != robot.nq:
         from .errors import InputError
 

@@ -209,7 +209,7 @@ def _self_collision(robot):
 # ------------------------------------------------------------------------------------------
 
 
-def evaluate(motion: Motion, tasks: TaskSequence | None = None, robot=None, mu: float = 0.5,
+def evaluate(motion: Motion, tasks: TaskSequence | None = None, robot=None,
              collision_stride: int = 4) -> Evaluation:
     """Evaluate a Motion on its dense samples.
 
@@ -217,8 +217,8 @@ def evaluate(motion: Motion, tasks: TaskSequence | None = None, robot=None, mu: 
         motion: the Motion (t (N,) uniformly sampled, N >= 3; q (N, nq); contact (N, 2)).
         tasks: the TaskSequence in the Motion's time base (enables landing, switch timing
             and squat metrics), or None.
-        robot: a registry Robot (default ``load_robot(motion.robot)``).
-        mu: Coulomb friction coefficient of the yaw friction ratio.
+        robot: a registry Robot (default: the Motion's own, :func:`load_motion_robot`); its
+            contact model (``robot.contact``: mu, the yaw-friction radius) is the floor's.
         collision_stride: self-collision every this many samples (plus contact switches and
             the last sample); <= 0 skips the self-collision check (metric None).
 
@@ -227,11 +227,16 @@ def evaluate(motion: Motion, tasks: TaskSequence | None = None, robot=None, mu: 
 
     Raises:
         ValueError: fewer than 3 samples, non-uniform time, or a q of the wrong size.
+        ContactMismatch: ``robot``'s contact model is not the one the Motion was planned with.
     """
-    if robot is None:
-        from .robots.registry import load_robot
+    from .robots.registry import load_motion_robot
 
-        robot = load_robot(motion.robot)
+    if robot is None:
+        robot = load_motion_robot(motion)
+    plan = motion.plan_contact
+    if plan is not None:
+        plan.check_same(robot.contact, "<motion>", "the evaluator's contact model")
+    mu = robot.contact.mu
     model = robot.model
     data = model.createData()
     t = np.asarray(motion.t, float)
@@ -259,7 +264,8 @@ def evaluate(motion: Motion, tasks: TaskSequence | None = None, robot=None, mu: 
     names = list(robot.actuated_joints)
     metrics: dict[str, Any] = {k: None for k in REPORT_KEYS}
     metrics.update({"robot": robot.name, "method": motion.method, "n_samples": N, "dt_s": dt,
-                    "duration_s": float(t[-1] - t[0]), "mu": mu})
+                    "duration_s": float(t[-1] - t[0]), "mu": mu,
+                    "contact": robot.contact.as_dict()})
 
     # ---- kinematics, dynamics per sample
     V, A = finite_difference_derivatives(model, Q, dt)
@@ -337,7 +343,7 @@ def evaluate(motion: Motion, tasks: TaskSequence | None = None, robot=None, mu: 
     # ---- joint torques (inverse dynamics, the soles' forces in their cones)
     from .sim.feedforward import feedforward_torques
 
-    tau, _ = feedforward_torques(motion, robot, mu=mu)
+    tau, _ = feedforward_torques(motion, robot)
     eff = np.asarray(model.effortLimit[6:], float)
     tr = np.abs(tau) / np.where(eff > 0, eff, np.inf)
     k, j = np.unravel_index(int(np.argmax(tr)), tr.shape)
@@ -399,7 +405,7 @@ def evaluate(motion: Motion, tasks: TaskSequence | None = None, robot=None, mu: 
         metrics[f"{stem}_t_s"] = tt
 
     # ---- yaw friction in single support
-    r_eq = equivalent_friction_radius(*sole_size)
+    r_eq = robot.contact.r_yaw
     metrics["friction_radius_m"] = r_eq
     yaw_ratio = np.full(N, np.nan)
     single = C[:, 0] ^ C[:, 1]
@@ -509,7 +515,7 @@ def _task_metrics(metrics: dict, tasks: TaskSequence, t: np.ndarray, Q: np.ndarr
 
 
 def evaluate_file(path: str | Path, tasks_path: str | Path | None = None, json_out: bool | str | Path = False,
-                  mu: float = 0.5, collision_stride: int = 4) -> dict[str, Any]:
+                  collision_stride: int = 4) -> dict[str, Any]:
     """Evaluate a ``motion.npz``; returns the metrics dict.
 
     Args:
@@ -517,7 +523,7 @@ def evaluate_file(path: str | Path, tasks_path: str | Path | None = None, json_o
         tasks_path: TaskSequence JSON (default: ``tasks.json`` beside the Motion, if any).
         json_out: True: also write the metrics as ``evaluation.json`` beside the Motion; a
             path: write them there. The returned dict is JSON-ready either way.
-        mu, collision_stride: see :func:`evaluate`.
+        collision_stride: see :func:`evaluate`.
 
     Raises:
         MotionFormatError, TaskFormatError, RobotNotFound: bad input (one-line messages).
@@ -526,10 +532,10 @@ def evaluate_file(path: str | Path, tasks_path: str | Path | None = None, json_o
     motion = Motion.load(p)
     tp = Path(tasks_path) if tasks_path is not None else p.with_name("tasks.json")
     tasks = TaskSequence.load(tp) if (tasks_path is not None or tp.is_file()) else None
-    from .robots.registry import load_robot
+    from .robots.registry import load_motion_robot
 
-    robot = load_robot(motion.robot)
-    metrics = evaluate(motion, tasks, robot, mu=mu, collision_stride=collision_stride).metrics
+    robot = load_motion_robot(motion)
+    metrics = evaluate(motion, tasks, robot, collision_stride=collision_stride).metrics
     metrics["motion_path"] = str(p)
     metrics["tasks_path"] = str(tp) if tasks is not None else None
     if json_out is not False and json_out is not None:

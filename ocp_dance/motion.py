@@ -5,8 +5,11 @@ configurations (free-flyer ``[x y z qx qy qz qw]`` then joints in model order);
 ``joint_names`` (nq - 7,); ``robot`` (registry name); ``contact`` (N, 2) bool [left, right];
 ``zmp_ref`` (N, 2) [m] desired ZMP; ``urdf`` (path inside example-robot-data's ``robots/``
 or absolute); ``sole_frames`` (2,); ``sole_offsets`` (2, 3) [m]; ``sole_size`` (2,) [m];
-``method`` ("ocp" | "baseline"); ``stats_json`` (solver statistics and timings, JSON).
-Anyone can check a Motion with Pinocchio alone.
+``method`` ("ocp" | "baseline"); ``stats_json`` (solver statistics and timings, JSON);
+optional ``robot_json``: what finds the robot again wherever the Motion was solved (the robot
+TOML's text and path, the problem's execution parameters and the contact model the Motion was
+planned with; :func:`ocp_dance.robots.registry.robot_spec`). Anyone can check a Motion with
+Pinocchio alone.
 """
 
 from __future__ import annotations
@@ -44,6 +47,17 @@ class Motion:
     sole_size: np.ndarray
     method: str
     stats: dict[str, Any] = field(default_factory=dict)
+    #: the robot as planned (:func:`ocp_dance.robots.registry.robot_spec`), or None (older files)
+    robot_spec: dict[str, Any] | None = None
+
+    @property
+    def plan_contact(self):
+        """The :class:`~ocp_dance.contact.ContactModel` the Motion was planned with, or None."""
+        if not self.robot_spec or "contact" not in self.robot_spec:
+            return None
+        from .contact import ContactModel
+
+        return ContactModel.from_dict(self.robot_spec["contact"], "motion robot_json")
 
     @property
     def dt(self) -> float:
@@ -67,6 +81,7 @@ class Motion:
             sole_size=np.asarray(self.sole_size, float),
             method=np.asarray(self.method),
             stats_json=np.asarray(json.dumps(self.stats, default=json_default)),
+            **({"robot_json": np.asarray(json.dumps(self.robot_spec, default=json_default))} if self.robot_spec else {}),
         )
         tmp.replace(p)
 
@@ -102,11 +117,19 @@ class Motion:
             stats = json.loads(str(z["stats_json"]))
         except json.JSONDecodeError:
             raise MotionFormatError(p, "stats_json", "expected a JSON string") from None
+        spec = None
+        if "robot_json" in z.files:
+            try:
+                spec = json.loads(str(z["robot_json"]))
+            except json.JSONDecodeError:
+                raise MotionFormatError(p, "robot_json", "expected a JSON string") from None
+            if not isinstance(spec, dict):
+                raise MotionFormatError(p, "robot_json", "expected a JSON object")
         return cls(
             t=t, q=q, joint_names=[str(x) for x in z["joint_names"]], robot=str(z["robot"]),
             contact=contact, zmp_ref=zmp, urdf=str(z["urdf"]),
             sole_frames=[str(x) for x in z["sole_frames"]], sole_offsets=np.asarray(z["sole_offsets"], float),
-            sole_size=np.asarray(z["sole_size"], float), method=str(z["method"]), stats=stats,
+            sole_size=np.asarray(z["sole_size"], float), method=str(z["method"]), stats=stats, robot_spec=spec,
         )
 
 

@@ -116,6 +116,13 @@ def prepare(problem: Problem, progress=None) -> Prepared:
         import dataclasses
 
         robot = dataclasses.replace(robot, execution=params, _standing={}, _data=None)
+    if problem.tables.get("contact"):
+        import dataclasses
+
+        from .contact import ContactModel
+
+        contact = ContactModel.from_table(problem.tables["contact"], problem.path, "contact", base=robot.contact)
+        robot = dataclasses.replace(robot, contact=contact, _standing={}, _data=None)
     timings["robot_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -4,8 +4,9 @@ Top-level keys: ``capture`` (a path relative to the TOML file, or ``"synthetic"`
 (synthetic only), ``robot`` (registry name or robot TOML), optional ``rate_hz`` (for formats
 that store none), ``units``, ``markers`` (preset), ``skeleton`` (ASF for AMC), ``start_s`` /
 ``end_s`` [s]; tables ``[recognition]`` (thresholds, see :class:`Thresholds`),
-``[execution]``, ``[baseline]``, ``[ocp]``, ``[sim]`` (read by the generators). Unknown keys
-are an error naming them.
+``[execution]``, ``[contact]`` (overrides of the robot's contact model,
+:class:`~ocp_dance.contact.ContactModel`, checked here), ``[baseline]``, ``[ocp]``, ``[sim]``
+(read by the generators). Unknown keys are an error naming them.
 """
 
 from __future__ import annotations
@@ -20,11 +21,11 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from .errors import ProblemDefinitionError
+from .errors import InputError, ProblemDefinitionError
 from .tasks.recognize import Thresholds
 
 TOP = {"capture", "seed", "robot", "rate_hz", "units", "markers", "skeleton", "start_s", "end_s", "name"}
-TABLES = {"recognition", "execution", "baseline", "ocp", "sim"}
+TABLES = {"recognition", "execution", "contact", "baseline", "ocp", "sim"}
 UNITS = {"m", "cm", "mm", "inch"}
 
 
@@ -114,4 +115,11 @@ def load_problem(path: str | Path) -> Problem:
         if not isinstance(t, dict):
             raise ProblemDefinitionError(p, tname, "expected a table")
         prob.tables[tname] = t
+    if prob.tables["contact"]:
+        from .contact import ContactModel
+
+        try:  # the keys and values now; the robot's model is the base when it is loaded
+            ContactModel.from_table(prob.tables["contact"], p, "contact", base=ContactModel(sole_size=(1.0, 1.0)))
+        except InputError as e:
+            raise ProblemDefinitionError(p, e.field, e.expected) from None
     return prob

@@ -127,7 +127,7 @@ def run_baseline(prob, out: str | Path, prep=None, progress: Callable[[str], Non
     res = generate(prep.robot, prep.tasks, prep.upper_t, prep.upper_q, opts, progress=say)
     t_gen = time.perf_counter() - t0
     t0 = time.perf_counter()
-    ev = evaluate(res.motion, prep.tasks, prep.robot, mu=opts.mu)
+    ev = evaluate(res.motion, prep.tasks, prep.robot)
     t_eval = time.perf_counter() - t0
     report = dict(res.report)
     report.update({

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -293,7 +294,8 @@ def test_yaw_friction_ratio_of_a_spin_about_the_support_sole(robot):
     I_axis = data.Ig.inertia[2, 2] + mass * ((c[0] - p[0]) ** 2 + (c[1] - p[1]) ** 2)
     g = -model.gravity.linear[2]
     expected = I_axis * alpha / (mu * mass * g * equivalent_friction_radius(*robot.sole_size))
-    ev = evaluate(make_motion(robot, Q, [True, False]), robot=robot, mu=mu, collision_stride=0)
+    robot = dataclasses.replace(robot, contact=robot.contact.with_mu(mu))
+    ev = evaluate(make_motion(robot, Q, [True, False]), robot=robot, collision_stride=0)
     np.testing.assert_allclose(ev.series["yaw_ratio"], expected, rtol=1e-6)
     assert ev.metrics["yaw_friction_ratio_max"] == pytest.approx(expected, rel=1e-6)
     assert ev.metrics["yaw_friction_foot"] == "left"

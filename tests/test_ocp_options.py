@@ -14,7 +14,7 @@ def test_defaults_and_overrides():
     o = ocp_options({"dt_ocp": 0.05, "landing": "fixed", "codegen": False, "weights": {"landing": 10.0},
                      "margins": {"cop": 0.02}, "warm_start": "baseline"}, "p.toml")
     assert o.dt_ocp == 0.05 and o.landing == "fixed" and not o.codegen and o.warm_start == "baseline"
-    assert o.weights.landing == 10.0 and o.margins.cop == 0.02 and o.margins.mu == 0.5
+    assert o.weights.landing == 10.0 and o.margins.cop == 0.02 and o.margins.yaw_friction == 0.85
 
 
 @pytest.mark.parametrize("table, field", [

@@ -413,7 +413,8 @@ def test_midpoint_zmp_rows_are_the_interpolants_zmp(step_problem):
     mg = nlp.twin.mass * 9.81
     from ocp_dance.contact import equivalent_friction_radius
 
-    lim = P.margins.yaw_friction * P.margins.mu * equivalent_friction_radius(P.robot.sole_size) * f_world[2] / mg
+    mu = P.robot.contact.mu
+    lim = P.margins.yaw_friction * mu * equivalent_friction_radius(P.robot.sole_size) * f_world[2] / mg
     L, W = P.robot.sole_size
     cx, cy = L / 2 - P.margins.cop, W / 2 - P.margins.cop
     for i in range(2):
@@ -463,7 +464,7 @@ def test_joint_torque_rows_are_pinocchio_inverse_dynamics_minus_the_corner_force
     P = make_problem(talos, one_step(talos, 0.2), window=(0.0, 2.0), dt_ocp=0.04, upper=waving_arms(talos))
     nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)
     model, data = nlp.twin.model, nlp.twin.model.createData()
-    rays = pyramid_rays(P.margins.mu)
+    rays = pyramid_rays(P.robot.contact.mu)
     L, W = talos.sole_size
     cx, cy = L / 2 - P.margins.cop, W / 2 - P.margins.cop
     corners = np.array([[cx, cy, 0], [cx, -cy, 0], [-cx, -cy, 0], [-cx, cy, 0]])

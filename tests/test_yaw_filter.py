@@ -5,12 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ocp_dance.baseline.yaw_filter import (
-    equivalent_friction_radius,
-    friction_moment_limit,
-    yaw_compensation,
-    yaw_moment,
-)
+from ocp_dance.baseline.yaw_filter import yaw_compensation, yaw_moment
+from ocp_dance.contact import ContactModel, equivalent_friction_radius
 from ocp_dance.robots import load_robot
 from ocp_dance.zmp import finite_difference_derivatives
 
@@ -48,7 +44,7 @@ def test_equivalent_radius_matches_numeric_integration():
         y = (np.arange(n) + 0.5) / n * b - b / 2
         r_num = np.mean(np.hypot(x[:, None], y[None, :]))
         assert equivalent_friction_radius((a, b)) == pytest.approx(r_num, rel=1e-5)
-    lim = friction_moment_limit(np.array([100.0, -5.0]), 0.5, (0.2, 0.1))
+    lim = ContactModel(sole_size=(0.2, 0.1), mu=0.5).yaw_limit(np.array([100.0, -5.0]))
     assert lim[0] == pytest.approx(0.5 * 100 * equivalent_friction_radius((0.2, 0.1)))
     assert lim[1] == 0.0
 
@@ -80,9 +76,9 @@ def test_compensation_single_support(talos):
 
     # the input exceeds the limit; the dense output, recomputed from scratch, does not
     Mz0, fz0 = yaw_moment(talos, Q, DT, contact)
-    ratio0 = np.abs(Mz0) / friction_moment_limit(fz0, mu, talos.sole_size)
+    ratio0 = np.abs(Mz0) / talos.contact.with_mu(mu).yaw_limit(fz0)
     Mz1, fz1 = yaw_moment(talos, Q_out, DT, contact)
-    ratio1 = np.abs(Mz1) / friction_moment_limit(fz1, mu, talos.sole_size)
+    ratio1 = np.abs(Mz1) / talos.contact.with_mu(mu).yaw_limit(fz1)
     assert ratio0.max() > 3 * margin and rep.frames_over_before > 100
     assert ratio1.max() <= margin + 1e-6
     assert rep.max_ratio_before == pytest.approx(ratio0.max())

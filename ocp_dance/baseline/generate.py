@@ -38,6 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..motion import Motion
+from ..robots.registry import robot_spec
 from ..robots.leg_ik import solve_legs_trajectory
 from ..robots.stance import joint_axis
 from ..tasks.model import MidPoint, Step, TaskSequence
@@ -58,7 +59,6 @@ class BaselineOptions:
     zmp_tol: float = 0.002  # [m] stop when the ZMP error max is below this
     zmp_boundary: str = "zero"  # tridiagonal boundary of the ZMP filter
     yaw_filter: bool = True  # yaw-moment compensation on the torso yaw (single support)
-    mu: float = 0.5  # floor friction coefficient (yaw-moment limit)
     yaw_smooth: float = 5.0  # yaw filter: weight of torso-yaw acceleration changes between frames
     refine: bool = True  # skill refinement rules
     max_rounds: int = 20  # regenerations at most
@@ -443,7 +443,7 @@ def generate(robot, seq: TaskSequence, upper_t: np.ndarray | None = None, upper_
             except ImportError:  # pragma: no cover
                 yaw_compensation = None
             if yaw_compensation is not None:
-                Qy, yaw_report = yaw_compensation(robot, Q, dt, gp.traj.contact, mu=opts.mu,
+                Qy, yaw_report = yaw_compensation(robot, Q, dt, gp.traj.contact,
                                                   weight_smooth=opts.yaw_smooth)
                 if not np.array_equal(Qy, Q):
                     # the torso-yaw change moves the ZMP too: one more ZMP filter pass on the
@@ -498,11 +498,12 @@ def generate(robot, seq: TaskSequence, upper_t: np.ndarray | None = None, upper_
         "feet_moved_by_ik_max_m": feet_moved,
         "n_samples": len(t),
         "dt_s": dt,
+        "contact": robot.contact.as_dict(),
     }
     motion = Motion(
         t=t, q=Q, joint_names=list(robot.actuated_joints), robot=robot.name, contact=gp.traj.contact,
         zmp_ref=gp.zmp_ref, urdf=robot.urdf, sole_frames=list(robot.sole_frames), sole_offsets=robot.sole_offsets,
-        sole_size=robot.sole_size, method="baseline", stats=report,
+        sole_size=robot.sole_size, method="baseline", stats=report, robot_spec=robot_spec(robot),
     )
     return GenerationResult(motion, cur, report)
 
@@ -533,6 +534,8 @@ def options_from_table(table: dict, source) -> BaselineOptions:
     from ..errors import ProblemDefinitionError
 
     known = {f.name: f for f in fields(BaselineOptions)}
+    if "mu" in table:
+        raise ProblemDefinitionError(source, "baseline.mu", "the friction coefficient is the contact model's: [contact] mu")
     bad = sorted(set(table) - set(known))
     if bad:
         raise ProblemDefinitionError(source, "baseline." + ", ".join(bad), f"unknown key(s); known: {', '.join(sorted(known))}")

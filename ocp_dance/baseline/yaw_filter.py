@@ -8,7 +8,8 @@ per-frame QP form of Choreonoid's ``YawMomentCompensationFilter`` (see
 
 * :func:`yaw_moment` - yaw moment on the floor about the support sole centre, from inverse
   dynamics (the free-flyer wrench of ``pin.rnea``, i.e. the total contact wrench).
-* :func:`equivalent_friction_radius`, :func:`friction_moment_limit` - torsional friction
+* the torsional friction limit is the robot's contact model's (``robot.contact.yaw_limit``,
+  :class:`ocp_dance.contact.ContactModel`) - torsional friction
   bound of a rectangular sole with uniform pressure.
 * :func:`yaw_compensation` - the filter.
 
@@ -26,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..zmp import finite_difference_derivatives
-from ..contact import contact_wrench, equivalent_friction_radius
+from ..contact import contact_wrench
 
 SIDES = ("left", "right")
 
@@ -112,18 +113,6 @@ def yaw_moment(robot, Q: np.ndarray, dt: float, contact: np.ndarray) -> tuple[np
     return Mz, fz
 
 
-def friction_moment_limit(fz, mu: float, sole_size) -> np.ndarray:
-    """(N,) [N m] maximum yaw friction moment ``mu * max(fz, 0) * r_eq`` of one sole.
-
-    Args:
-        fz: (N,) [N] normal force (negative values, i.e. no contact, give 0).
-        mu: Coulomb friction coefficient (-).
-        sole_size: (length, width) [m] of the rectangular sole, see
-            :func:`equivalent_friction_radius` for ``r_eq``.
-    """
-    return mu * np.maximum(np.asarray(fz, float), 0.0) * equivalent_friction_radius(sole_size)
-
-
 # --------------------------------------------------------------------------------------------
 # Compensation
 # --------------------------------------------------------------------------------------------
@@ -160,7 +149,7 @@ class YawReport:
 
 def _ratios(robot, Q, dt, contact, mu) -> np.ndarray:
     Mz, fz = yaw_moment(robot, Q, dt, contact)
-    lim = friction_moment_limit(fz, mu, robot.sole_size)
+    lim = robot.contact.with_mu(mu).yaw_limit(fz)
     single = contact[:, 0] != contact[:, 1]
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.where(lim > 0, np.abs(Mz) / np.where(lim > 0, lim, 1.0), np.where(Mz == 0, 0.0, np.inf))
@@ -198,7 +187,7 @@ def _solve_scalar_qp(p: float, c: float, G: np.ndarray, h: np.ndarray, lb: float
     return float(np.clip(u, flo, fhi))
 
 
-def yaw_compensation(robot, Q: np.ndarray, dt: float, contact: np.ndarray, mu: float = 0.5,
+def yaw_compensation(robot, Q: np.ndarray, dt: float, contact: np.ndarray, mu: float | None = None,
                      margin: float = 0.8, weight_smooth: float = 0.1, recovery_p: float = 100.0,
                      recovery_d: float = 20.0, qp_solver: str = "proxsuite",
                      sqp_iterations: int = 3, accel_max: float = 30.0) -> tuple[np.ndarray, YawReport]:
@@ -222,7 +211,7 @@ def yaw_compensation(robot, Q: np.ndarray, dt: float, contact: np.ndarray, mu: f
     contact wrench, plus the small ``dt/2`` velocity coupling). The QP (one variable) is
 
         min_u  (u - u_rec)^2 + weight_smooth (u - u_{k-1})^2          [(rad/s^2)^2]
-        s.t.   |Mz_k(u)| <= margin * mu * r_eq * fz_k(u)              (single support only)
+        s.t.   |Mz_k(u)| <= margin * mu * r_yaw * fz_k(u)              (single support only)
                theta_lo <= theta_in,{k+1} + delta_{k+1}(u) <= theta_hi
                |theta_out,{k+1} - theta_out,k| / dt <= v_max
 
@@ -248,7 +237,7 @@ def yaw_compensation(robot, Q: np.ndarray, dt: float, contact: np.ndarray, mu: f
         Q: (N, nq) input configurations every ``dt`` [s] (N >= 4).
         dt: [s] sample period.
         contact: (N, 2) bool [left, right].
-        mu: friction coefficient (-).
+        mu: friction coefficient (-); default the robot's contact model's (``robot.contact``).
         margin: fraction of the friction limit allowed (-).
         weight_smooth: weight of the acceleration-change smoothing term (-).
         recovery_p: [1/s^2] recovery stiffness; recovery_d: [1/s] recovery damping.
@@ -262,6 +251,7 @@ def yaw_compensation(robot, Q: np.ndarray, dt: float, contact: np.ndarray, mu: f
         Q_out (N, nq), report (:class:`YawReport`).
     """
     Q, contact = _check(robot, Q, contact)
+    mu = robot.contact.mu if mu is None else float(mu)
     N = Q.shape[0]
     if N < 4:
         raise ValueError(f"need at least 4 samples, got {N}")
@@ -277,7 +267,7 @@ def yaw_compensation(robot, Q: np.ndarray, dt: float, contact: np.ndarray, mu: f
     lo = min(float(robot.q_lower[iq - 7]), float(theta.min()))
     hi = max(float(robot.q_upper[iq - 7]), float(theta.max()))
     vmax = max(float(robot.v_max[iv - 6]), float(np.max(np.abs(np.diff(theta)))) / dt)
-    coef = mu * equivalent_friction_radius(robot.sole_size) * margin
+    coef = mu * robot.contact.r_yaw * margin
 
     ratio_before = _ratios(robot, Q, dt, contact, mu)
 
@@ -398,4 +388,4 @@ def _best_step(m0: float, m1: float, m2: float, ulo: float, uhi: float) -> float
     return min(cands, key=lambda c: abs(m0 + m1 * c + m2 * c * c))
 
 
-__all__ = ["YawReport", "equivalent_friction_radius", "friction_moment_limit", "yaw_compensation", "yaw_moment"]
+__all__ = ["YawReport", "yaw_compensation", "yaw_moment"]

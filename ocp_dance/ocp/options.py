@@ -93,6 +93,8 @@ def ocp_options(table: dict | None, source) -> OcpOptions:
         if not isinstance(sub, dict):
             raise ProblemDefinitionError(source, f"ocp.{key}", "a table")
         names = {f.name for f in dataclasses.fields(cls)}
+        if key == "margins" and "mu" in sub:
+            raise ProblemDefinitionError(source, "ocp.margins.mu", "the friction coefficient is the contact model's: [contact] mu")
         for k, v in sub.items():
             if k not in names:
                 raise ProblemDefinitionError(source, f"ocp.{key}.{k}", f"a known key ({', '.join(sorted(names))})")

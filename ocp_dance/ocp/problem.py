@@ -87,9 +87,9 @@ class Margins:
             than this in the IK nominal; after the solve every pair at every knot is re-checked
             and missed ones are added and the problem re-solved.
         mid_clearance: [m] minimum swing sole-centre height at a STEP's mid time t1.
-        mu: [-] Coulomb friction coefficient; the corner forces lie in the inscribed pyramid
-            ``|f_x|, |f_y| <= mu / sqrt(2) f_z``.
-        yaw_friction: [-] fraction of the torsional friction limit ``mu f_z r_eq`` the yaw
+        yaw_friction: [-] fraction of the torsional friction limit ``mu f_z r_yaw`` (the robot's
+            contact model, ``robot.contact``: the corner forces lie in its cone's inscribed
+            pyramid ``|f_x|, |f_y| <= mu / sqrt(2) f_z``) the yaw
             moment of each loaded foot may use (the evaluator's ``yaw_friction_ratio_max`` is
             checked on the dense output, between the knots too).
         velocity: [-] fraction of each joint's URDF velocity limit kept free at the knots: the
@@ -105,7 +105,6 @@ class Margins:
     collision: float = 0.0
     collision_screen: float = 0.03
     mid_clearance: float = 0.02
-    mu: float = 0.5
     yaw_friction: float = 0.85
     velocity: float = 0.03
     torque: float = 0.15

@@ -344,7 +344,7 @@ def _result(nlp: Nlp, xval: np.ndarray, sol, st, tol_check: float) -> SolveResul
     v[:, nlp.tv_free] = nlp.block(xval, "v").T
     a[:, nlp.tv_free] = nlp.block(xval, "a").T
     lam = nlp.block(xval, "f").T.reshape(K, 2, 4, 4)
-    fsc = np.einsum("ce,kije->kijc", pyramid_rays(P.margins.mu), lam)
+    fsc = np.einsum("ce,kije->kijc", pyramid_rays(P.robot.contact.mu), lam)
     stance = nlp.block(xval, "s").T.reshape(K, 2, 3)
     jerk = nlp.block(xval, "j").T / np.append(nlp.h, 1.0)[:, None]  # (last knot: zero)
     mg = nlp.twin.mass * GRAVITY
@@ -425,8 +425,10 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
     zmp = np.column_stack([np.interp(t, knots, cop_k[:, 0]), np.interp(t, knots, cop_k[:, 1])])
     stats = {"success": result.success, "status": result.status, "iterations": result.iterations,
              "build_time_s": result.build_time, "solve_time_s": result.solve_time,
-             "violations": result.violations, "cost_terms": result.cost_terms}
+             "violations": result.violations, "cost_terms": result.cost_terms, "contact": robot.contact.as_dict()}
+    from ..robots.registry import robot_spec
+
     return Motion(t=t, q=Q, joint_names=list(robot.actuated_joints), robot=robot.name, contact=tt.contact,
                   zmp_ref=zmp, urdf=robot.urdf, sole_frames=list(robot.sole_frames),
                   sole_offsets=np.asarray(robot.sole_offsets), sole_size=np.asarray(robot.sole_size),
-                  method="ocp", stats=stats)
+                  method="ocp", stats=stats, robot_spec=robot_spec(robot))

@@ -67,7 +67,6 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..contact import equivalent_friction_radius
 from ..tasks.model import FEET
 from .problem import DanceProblem
 from .twin import CasadiTwin, quat_to_rot
@@ -803,9 +802,10 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
 
     sole_sup, sole_swing, sole_vel, sole_acc, corner_z, sole_z, cop_mom, yawf = [], [], [], [], [], [], [], []
     corner_forces: tuple[list, list] = ([], [])  # per foot: (world point, force [in m g]) of each corner
-    rays = ca.DM(pyramid_rays(M.mu))
-    # largest torsional friction moment of the sole under uniform pressure: mu f_z r_eq
-    r_eq = equivalent_friction_radius(float(robot.sole_size[0]), float(robot.sole_size[1]))
+    mu_f = robot.contact.mu
+    rays = ca.DM(pyramid_rays(mu_f))
+    # largest torsional friction moment of the sole (the contact model's): mu f_z r_yaw
+    r_eq = robot.contact.r_yaw
     F_tot = ca.SX.zeros(3)
     Mom = ca.SX.zeros(3)
     for i, side in enumerate(FEET):
@@ -850,7 +850,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
             fz_foot += fc[2]
         cop_mom.append(mom_c[0:2])
         # yaw moment about the vertical through the sole centre (world z; soles flat in contact)
-        lim = M.yaw_friction * M.mu * r_eq * fz_foot
+        lim = M.yaw_friction * mu_f * r_eq * fz_foot
         yawf.append(ca.vertcat(lim - mom_c[2], lim + mom_c[2]))
     # dynamics [in m g]: hdot_lin = m g F + m g_vec ; hdot_ang = m g * sum (p - c) x F
     dyn = ca.vertcat(hdot[0:3] / mg - F_tot - ca.DM([0, 0, -1.0]), hdot[3:6] / mg - Mom)
@@ -989,7 +989,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
         cs, sn = ca.cos(syaw), ca.sin(syaw)
         u, w = cs * rx + sn * ry, -sn * rx + cs * ry
         zmp_mid.append(ca.vertcat(cx * f_m[2] - u, cx * f_m[2] + u, cy * f_m[2] - w, cy * f_m[2] + w))
-        lim_m = M.yaw_friction * M.mu * r_eq * f_m[2]
+        lim_m = M.yaw_friction * mu_f * r_eq * f_m[2]
         yaw_mid.append(ca.vertcat(lim_m - n_s[2], lim_m + n_s[2]))
     core = ca.vertcat(err, v1 - vel_end, a1[0:6] - acc_end, hold)
     gap = ca.vertcat(core, *zmp_mid, *yaw_mid)

@@ -21,6 +21,7 @@ from typing import Any, Mapping
 import numpy as np
 import pinocchio as pin
 
+from ..contact import ContactModel
 from ..errors import FrameNotFound, InputError, RobotNotFound
 from ..resources import erd_path, erd_robots_dir
 from .stance import StanceError, StanceSolver, StanceSpec, joint_axis, knee_straight_angle
@@ -166,7 +167,8 @@ class Robot:
         model: Pinocchio model with a free-flyer root.
         sole_frames: (left, right) sole frame names; sole_frame_ids their ids.
         sole_offsets: (2, 3) [m] sole centre in each sole frame.
-        sole_size: (2,) [m] sole rectangle [length (x), width (y)].
+        sole_size: (2,) [m] sole rectangle [length (x), width (y)] (``contact.sole_size``).
+        contact: the floor-sole :class:`~ocp_dance.contact.ContactModel` (``[contact]``).
         leg_joints: {side: 6 joint names}; leg_q (2, 6), leg_v (2, 6) indices.
         knee_joints / ankle_joints: (left, right) names; knee_q, knee_v, ankle_q, ankle_v (2,).
         torso_yaw_joint: name; torso_yaw_q, torso_yaw_v indices.
@@ -196,7 +198,7 @@ class Robot:
     sole_frames: tuple[str, str]
     sole_frame_ids: tuple[int, int]
     sole_offsets: np.ndarray
-    sole_size: np.ndarray
+    contact: ContactModel
     leg_joints: dict[str, tuple[str, ...]]
     leg_q: np.ndarray
     leg_v: np.ndarray
@@ -227,11 +229,18 @@ class Robot:
     leg_length: float
     foot_y: float
     feet_x: float | None
+    #: the robot TOML's text as loaded (what a Motion carries, :func:`robot_spec`)
+    toml_text: str = field(default="", repr=False)
     _geometry: pin.GeometryModel | None = field(default=None, repr=False)
     _standing: dict[float, np.ndarray] = field(default_factory=dict, repr=False)
     _data: pin.Data | None = field(default=None, repr=False)
 
     # ---------------------------------------------------------------------------------------
+    @property
+    def sole_size(self) -> np.ndarray:
+        """(2,) [m] sole rectangle [length (x), width (y)]: the contact model's."""
+        return np.array(self.contact.sole_size)
+
     @property
     def geometry_model(self) -> pin.GeometryModel:
         """Collision GeometryModel (built on first use: loading the meshes takes ~0.1-1 s)."""
@@ -375,6 +384,61 @@ def load_robot(name_or_path: str | Path, cache: bool = True) -> Robot:
     return robot
 
 
+def robot_spec(robot: Robot) -> dict[str, Any]:
+    """What a Motion carries to find ``robot`` again anywhere (:func:`robot_from_spec`): the
+    registry name, the robot TOML's path and text, and the parameters a problem may have
+    overridden (``execution``, with theta_s in radians, and the ``contact`` model)."""
+    return {"name": robot.name, "config_path": str(robot.config_path), "toml": robot.toml_text,
+            "execution": dict(vars(robot.execution)), "contact": robot.contact.as_dict()}
+
+
+def robot_from_spec(spec: Mapping[str, Any], source: object = "motion") -> Robot:
+    """The robot of a Motion's ``robot_json`` (:func:`robot_spec`): the registry robot or the
+    TOML file it was loaded from if its text is unchanged, else the stored text itself (its
+    relative URDF/SRDF paths resolved against the original folder); then the stored execution
+    parameters and contact model.
+
+    Raises:
+        RobotConfigError: the spec is incomplete or its TOML no longer loads.
+    """
+    import dataclasses
+    import hashlib
+
+    for key in ("name", "config_path", "toml", "execution", "contact"):
+        if key not in spec:
+            raise RobotConfigError(source, f"robot_json.{key}", "missing")
+    name, text, cfg = str(spec["name"]), str(spec["toml"]), Path(str(spec["config_path"]))
+    reg = CONFIG_DIR / f"{name}.toml"
+    if reg.is_file() and reg.read_text() == text:
+        robot = load_robot(reg)
+    elif cfg.is_file() and cfg.read_text() == text:
+        robot = load_robot(cfg)
+    else:
+        digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+        key = (f"<{digest}>", 0.0)
+        if key not in _CACHE:
+            _CACHE[key] = _build(cfg, text=text)
+        robot = _CACHE[key]
+    try:
+        execution = ExecutionParams(**{f.name: float(spec["execution"][f.name]) for f in fields(ExecutionParams)})
+        contact = ContactModel.from_dict(spec["contact"], source, "robot_json.contact")
+    except (KeyError, TypeError, ValueError) as e:
+        raise RobotConfigError(source, "robot_json", f"expected execution parameters and a contact model ({e})") from None
+    except InputError as e:
+        raise RobotConfigError(source, e.field, e.expected) from None
+    if execution == robot.execution and contact == robot.contact:
+        return robot
+    return dataclasses.replace(robot, execution=execution, contact=contact, _standing={}, _data=None)
+
+
+def load_motion_robot(motion) -> Robot:
+    """The robot a Motion was planned for: from its ``robot_spec`` (the TOML it carries, its
+    execution parameters and contact model), or by its registry name for older files."""
+    if getattr(motion, "robot_spec", None):
+        return robot_from_spec(motion.robot_spec, f"motion of robot {motion.robot!r}")
+    return load_robot(motion.robot)
+
+
 def describe_robots() -> list[str]:
     """One summary line per registry robot: name, URDF, nq/nv, mass, leg length, h_w, sole."""
     return [load_robot(n).describe() for n in list_robots()]
@@ -435,12 +499,14 @@ def _vector(v: Any, source: object, key: str, n: int) -> np.ndarray:
 # Building a Robot from its TOML
 # --------------------------------------------------------------------------------------------
 
-TOP_KEYS = {"name", "urdf", "srdf", "feet", "joints", "standing", "execution", "upper_body_map"}
+TOP_KEYS = {"name", "urdf", "srdf", "feet", "joints", "standing", "execution", "upper_body_map", "contact"}
 
 
-def _build(path: Path) -> Robot:
+def _build(path: Path, text: str | None = None) -> Robot:
+    """The Robot of the TOML file ``path`` (or of ``text``, read as if it were that file)."""
+    text = path.read_text() if text is None else text
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise RobotConfigError(path, "", f"not valid TOML: {e}") from None
     src = path
@@ -489,6 +555,11 @@ def _build(path: Path) -> Robot:
         sole_frames.append(fr)
         sole_ids.append(model.getFrameId(fr))
         offsets.append(_vector(_get(t, "sole_offset", src, f"feet.{side}"), src, f"feet.{side}.sole_offset", 3))
+    try:
+        contact = ContactModel.from_table(_table(raw.get("contact", {}), src, "contact"), src, "contact",
+                                          base=ContactModel(sole_size=tuple(sole_size)))
+    except InputError as e:
+        raise RobotConfigError(src, e.field, e.expected) from None
 
     # --- [joints]
     jt = _table(_get(raw, "joints", src, ""), src, "joints")
@@ -649,9 +720,9 @@ def _build(path: Path) -> Robot:
         raise RobotConfigError(src, "execution.h_w", f"{execution.h_w} m must be below the extended-leg waist height {z_ext:.4f} m")
 
     return Robot(
-        name=name, config_path=path, urdf=urdf, urdf_path=urdf_path, srdf_path=srdf_path, model=model,
+        name=name, config_path=path, toml_text=text, urdf=urdf, urdf_path=urdf_path, srdf_path=srdf_path, model=model,
         sole_frames=(sole_frames[0], sole_frames[1]), sole_frame_ids=(sole_ids[0], sole_ids[1]),
-        sole_offsets=offsets_arr, sole_size=sole_size,
+        sole_offsets=offsets_arr, contact=contact,
         leg_joints=legs, leg_q=leg_q, leg_v=leg_v,
         knee_joints=(knees[0], knees[1]), knee_q=np.array([qi(k) for k in knees]), knee_v=np.array([vi(k) for k in knees]),
         ankle_joints=(ankles[0], ankles[1]), ankle_q=np.array([qi(a) for a in ankles]), ankle_v=np.array([vi(a) for a in ankles]),
@@ -676,5 +747,7 @@ def _resolve(p: str, config: Path) -> Path:
 
 __all__ = [
     "ANATOMICAL_ANGLES", "ExecutionParams", "JointDrive", "Robot", "RobotConfigError", "anatomical_axis",
-    "build_collision_model", "describe_robots", "list_robots", "load_robot", "package_dirs",
+    "build_collision_model", "describe_robots", "list_robots", "load_motion_robot", "load_robot", "package_dirs",
+    "robot_from_spec",
+    "robot_spec",
 ]

@@ -70,8 +70,9 @@ def _distribute(Jb, Jj, tau_full, effort, c, scale) -> np.ndarray:
     return G @ lam
 
 
-def feedforward_torques(motion, robot, mu: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
-    """Feed-forward torques of ``motion`` (see the module docstring).
+def feedforward_torques(motion, robot, mu: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Feed-forward torques of ``motion`` (see the module docstring); ``mu`` [-] of the cone,
+    default the robot's contact model's (``robot.contact.mu``).
 
     Returns:
         tau: (N, nv - 6) [N m] joint torques in the model's velocity order (the actuated joints).
@@ -90,7 +91,7 @@ def feedforward_torques(motion, robot, mu: float = 0.5) -> tuple[np.ndarray, np.
     C = np.asarray(motion.contact, bool)
     nv = model.nv
     effort = np.maximum(np.asarray(model.effortLimit[6:], float), 1.0)
-    c = mu / np.sqrt(2.0)
+    c = (robot.contact.mu if mu is None else float(mu)) / np.sqrt(2.0)
     scale = float(sum(I.mass for I in model.inertias)) * 9.81  # forces in units of the weight
     tau = np.zeros((len(t), nv - 6))
     res = np.zeros(len(t))

@@ -13,6 +13,11 @@ joint's body, as Pinocchio does) are taken from ``robot.model``, not re-parsed:
   with the floor;
 * one position servo per actuated joint (``kp``, ``kd`` per joint: default proportional to the
   mass the joint carries), its force limited to the URDF effort limit;
+* the floor is the robot's contact model (``robot.contact``,
+  :class:`~ocp_dance.contact.ContactModel`), the one the Motion was planned on: sliding
+  friction ``mu``, torsional friction ``mu r_yaw`` [m] (MuJoCo's torsional moment per newton
+  of normal force, the plan's yaw limit), its rolling friction, solref/solimp and cone, on the
+  floor and on the soles alike;
 * MuJoCo's friction is soft: a loaded sole creeps a few millimetres per support phase under
   tangential load. The no-slip post-processing (``NOSLIP_ITERATIONS``) removes that numerical
   creep, so the slip reported is the friction cone's, not the solver's (measured on the G1
@@ -52,6 +57,7 @@ class SimModel:
         qpos_adr, dof_adr: (n,) addresses of those joints in ``qpos`` / ``qvel``.
         sole_geoms: (2,) geom ids of the [left, right] sole boxes; floor_geom: the floor's.
         kp, kd: (n,) servo gains [N m/rad, N m s/rad]; effort: (n,) force limits [N m].
+        contact: the floor's :class:`~ocp_dance.contact.ContactModel`.
     """
 
     model: object
@@ -63,6 +69,7 @@ class SimModel:
     kp: np.ndarray
     kd: np.ndarray
     effort: np.ndarray
+    contact: object = None
 
 
 def _quat_wxyz(R: np.ndarray) -> np.ndarray:
@@ -83,7 +90,7 @@ def _hinge_axis(jm) -> np.ndarray:
 
 
 def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
-                kd: np.ndarray | None = None) -> SimModel:
+                kd: np.ndarray | None = None, contact=None) -> SimModel:
     """Build and compile the MuJoCo model of ``robot`` (see the module docstring).
 
     Args:
@@ -92,6 +99,8 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
         kp, kd: (n,) servo gains per actuated joint; default ``kp = 60 g m_sub`` [N m/rad]
             (m_sub: the mass of the joint's subtree plus, for leg joints, the whole robot's,
             which they carry), ``kd = 2 sqrt(kp * 0.1)`` (critically damped on 0.1 kg m^2).
+        contact: the floor's :class:`~ocp_dance.contact.ContactModel` (default
+            ``robot.contact``; another one only on purpose, e.g. a slipperier floor).
 
     Raises:
         ValueError: a joint type the model cannot express.
@@ -104,9 +113,12 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
     spec.option.timestep = float(timestep)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.noslip_iterations = NOSLIP_ITERATIONS
+    cm = robot.contact if contact is None else contact
+    spec.option.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if cm.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL)
+    friction = [cm.mu, cm.torsional_m, cm.rolling_m]
     floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05])
     floor.contype, floor.conaffinity = 1, 2
-    floor.friction = [1.0, 0.02, 0.001]
+    floor.friction, floor.solref, floor.solimp = friction, list(cm.solref), list(cm.solimp)
 
     bodies = {0: spec.worldbody}
     total = float(sum(pm.inertias[j].mass for j in range(pm.njoints)))
@@ -153,7 +165,7 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
                                              size=[L / 2, W / 2, SOLE_THICKNESS / 2], pos=centre.tolist(),
                                              quat=_quat_wxyz(P.rotation).tolist())
         g.contype, g.conaffinity = 2, 1
-        g.friction = [1.0, 0.02, 0.001]
+        g.friction, g.solref, g.solimp = friction, list(cm.solref), list(cm.solimp)
         g.condim = 6
         sole_ids.append(g.name)
 
@@ -173,7 +185,7 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
     qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in order])
     dadr = np.array([model.jnt_dofadr[model.joint(n).id] for n in order])
     soles = np.array([model.geom(n).id for n in sole_ids])
-    return SimModel(model, order, qadr, dadr, soles, model.geom("floor").id, kp_v, kd_v, effort)
+    return SimModel(model, order, qadr, dadr, soles, model.geom("floor").id, kp_v, kd_v, effort, cm)
 
 
 def qpos_from_pinocchio(sim: SimModel, robot, q: np.ndarray) -> np.ndarray:

@@ -90,6 +90,9 @@ class SimReport:
     #: Motion needs by inverse dynamics: above 1, no servo can follow it); None without it.
     torque_ratio_max: float | None = None
     torque_ratio_joint: str = ""
+    #: the floor's contact model (:meth:`~ocp_dance.contact.ContactModel.as_dict`: mu, r_yaw_m,
+    #: torsional_m, solref, ...)
+    contact: dict = field(default_factory=dict)
     #: time series sampled every ``series_dt`` of simulated time: ``t`` (n,), measured ``zmp``
     #: (n, 2; NaN without floor contact), ``zmp_ref`` (n, 2), ``base`` position (n, 3) and the
     #: soles' planar poses ``sole`` (n, 2, 3: x, y, yaw; left, right).
@@ -139,14 +142,22 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
     ``stabilizer`` the paper's horizontal waist correction from the measured ZMP error (§6.5;
     see :data:`STAB_K_ZMP`).
 
+    The floor is ``robot``'s contact model, which must be the one the Motion was planned with
+    (``motion.plan_contact``); a ``sim`` built with another floor (``build_model(contact=...)``)
+    executes it on that floor on purpose.
+
     Raises:
         ValueError: the Motion is of another robot.
+        ContactMismatch: ``robot.contact`` is not the Motion's plan's.
     """
     import mujoco
     import pinocchio as pin
 
     if motion.robot != robot.name or motion.q.shape[1] != robot.nq:
         raise ValueError(f"motion is for {motion.robot} (nq {motion.q.shape[1]}), not {robot.name} (nq {robot.nq})")
+    plan = motion.plan_contact
+    if plan is not None:
+        plan.check_same(robot.contact, "<motion>", "the simulated robot's contact model")
     sim = sim or build_model(robot)
     m = sim.model
     d = mujoco.MjData(m)
@@ -299,4 +310,5 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
         saturation_fraction=sat / max(len(terr), 1), real_time_factor=float(dur / wall) if wall > 0 else float("inf"),
         landings=landings, contacts=contacts, torque_ratio_max=ff_ratio[0], torque_ratio_joint=ff_ratio[1],
         saturated_joints={n: float(c / max(len(terr), 1)) for n, c in zip(sim.joint_names, sat_j) if c > 0},
+        contact=(sim.contact or robot.contact).as_dict(),
         series={k: np.asarray(v, float) for k, v in ser.items()})

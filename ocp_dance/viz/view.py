@@ -51,7 +51,7 @@ from meshcat.commands import SetAnimation
 
 from ..errors import InputError, RobotNotFound
 from ..motion import Motion
-from ..robots.registry import Robot, load_robot, package_dirs
+from ..robots.registry import Robot, load_motion_robot, package_dirs
 
 #: [1/s] animation frames per second of motion time (the page's and the live server's).
 FPS = 30
@@ -96,7 +96,7 @@ def _load(path: str | Path) -> tuple[Path, Motion, Robot]:
     p = _motion_file(path)
     motion = Motion.load(p)
     try:
-        robot = load_robot(motion.robot)
+        robot = load_motion_robot(motion)
     except RobotNotFound as e:
         raise InputError(p, "robot", f"a registry robot ({', '.join(e.known)}), got {motion.robot!r}") from None
     if motion.q.shape[1] != robot.nq:
