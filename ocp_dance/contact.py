@@ -46,29 +46,34 @@ class ContactModel:
         yaw_model: one of :data:`YAW_MODELS`; the yaw (torsional) friction limit of a foot is
             ``mu f_z r_yaw``.
         yaw_radius_m: [m] ``r_yaw`` for ``yaw_model = "radius"`` (ignored otherwise).
-        rolling_m: [m] MuJoCo's rolling friction (resistance to tilting the sole about an edge;
-            a flat sole rolls only when the robot falls).
+        mujoco_grid: (nx, ny) point contacts per sole in MuJoCo, on a grid that spans the
+            whole sole (its corners included, so the centre of pressure can reach its edges).
         solref: MuJoCo ``solref`` of the floor contact (time constant [s], damping ratio [-]).
         solimp: MuJoCo ``solimp`` (d0, dwidth, width [m], midpoint, power).
         cone: MuJoCo friction cone, one of :data:`CONE_TYPES`.
 
-    MuJoCo represents the same floor: sliding friction ``mu``, torsional friction
-    ``mu r_yaw`` [m] (its torsional moment is that times the normal force, the plan's limit).
+    MuJoCo represents the same floor: every point contact has the sliding friction ``mu`` and
+    no torsional friction of its own, so the sole's yaw friction comes, as on a real sole,
+    from the sliding friction of its points about the turning axis. A box (MuJoCo's four
+    corner contacts) would resist yaw as ``mu f_z * 0.120 m`` on Talos' sole (elliptic cone),
+    1.9 times the plan's uniform-pressure ``mu f_z r_yaw`` (0.064 m); the 5 x 3 grid with the
+    pyramidal cone gives 0.073 m (1.13 times) and starts sliding at 1.05 mu (measured with a
+    ramped push and twist, ``tests/test_contact.py``).
     """
 
     sole_size: tuple[float, float]
     mu: float = 0.5
     yaw_model: str = "uniform_pressure"
     yaw_radius_m: float | None = None
-    rolling_m: float = 0.001
+    mujoco_grid: tuple[int, int] = (5, 3)
     solref: tuple[float, float] = (0.02, 1.0)
     solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
-    cone: str = "elliptic"
+    cone: str = "pyramidal"
 
     #: TOML keys of ``[contact]`` and what each must be.
     KEYS = {"sole_size": "[length, width] [m], both > 0", "mu": "a number in (0, 2]",
             "yaw_model": " or ".join(f'"{m}"' for m in YAW_MODELS), "yaw_radius_m": "a number > 0 [m]",
-            "rolling_m": "a number >= 0 [m]", "solref": "[time constant > 0 [s], damping ratio > 0]",
+            "mujoco_grid": "[nx, ny] integers >= 2", "solref": "[time constant > 0 [s], damping ratio > 0]",
             "solimp": "[d0, dwidth, width [m], midpoint, power] with 0 < d0 <= dwidth < 1",
             "cone": " or ".join(f'"{c}"' for c in CONE_TYPES)}
 
@@ -76,6 +81,7 @@ class ContactModel:
         object.__setattr__(self, "sole_size", tuple(float(x) for x in self.sole_size))
         object.__setattr__(self, "solref", tuple(float(x) for x in self.solref))
         object.__setattr__(self, "solimp", tuple(float(x) for x in self.solimp))
+        object.__setattr__(self, "mujoco_grid", tuple(int(x) for x in self.mujoco_grid))
 
     @property
     def r_yaw(self) -> float:
@@ -84,10 +90,12 @@ class ContactModel:
             return float(self.yaw_radius_m)
         return equivalent_friction_radius(self.sole_size)
 
-    @property
-    def torsional_m(self) -> float:
-        """[m] MuJoCo's torsional friction coefficient of the same floor: ``mu r_yaw``."""
-        return self.mu * self.r_yaw
+    def sole_points(self) -> np.ndarray:
+        """(nx * ny, 2) [m] the MuJoCo point contacts of a sole in its frame (centre at 0)."""
+        L, W = self.sole_size
+        nx, ny = self.mujoco_grid
+        xs, ys = np.linspace(-L / 2, L / 2, nx), np.linspace(-W / 2, W / 2, ny)
+        return np.array([[x, y] for x in xs for y in ys])
 
     def yaw_limit(self, fz) -> np.ndarray:
         """[N m] largest yaw friction moment of a foot under normal force ``fz`` [N] (>= 0)."""
@@ -98,17 +106,17 @@ class ContactModel:
         return dataclasses.replace(self, mu=float(mu))
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON form (``[contact]`` keys, plus the derived ``r_yaw_m`` and ``torsional_m``)."""
+        """JSON form (``[contact]`` keys, plus the derived ``r_yaw_m``)."""
         d = {"sole_size": list(self.sole_size), "mu": self.mu, "yaw_model": self.yaw_model,
-             "yaw_radius_m": self.yaw_radius_m, "rolling_m": self.rolling_m, "solref": list(self.solref),
+             "yaw_radius_m": self.yaw_radius_m, "mujoco_grid": list(self.mujoco_grid), "solref": list(self.solref),
              "solimp": list(self.solimp), "cone": self.cone}
-        d.update(r_yaw_m=self.r_yaw, torsional_m=self.torsional_m)
+        d.update(r_yaw_m=self.r_yaw)
         return d
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: object = "contact", where: str = "contact") -> "ContactModel":
         """Inverse of :meth:`as_dict` (derived keys ignored), checked like a TOML table."""
-        d = {k: v for k, v in d.items() if k not in ("r_yaw_m", "torsional_m")}
+        d = {k: v for k, v in d.items() if k != "r_yaw_m"}
         if d.get("yaw_radius_m") is None:
             d.pop("yaw_radius_m", None)
         return cls.from_table(d, source, where)
@@ -135,7 +143,12 @@ class ContactModel:
 
         kw = dict(vars(base)) if base is not None else {}
         for k, v in table.items():
-            if k in ("sole_size", "solref", "solimp"):
+            if k == "mujoco_grid":
+                if not isinstance(v, (list, tuple)) or len(v) != 2 or not all(
+                        isinstance(x, int) and not isinstance(x, bool) and x >= 2 for x in v):
+                    raise bad(k, v)
+                v = (int(v[0]), int(v[1]))
+            elif k in ("sole_size", "solref", "solimp"):
                 n = {"sole_size": 2, "solref": 2, "solimp": 5}[k]
                 if not isinstance(v, (list, tuple)) or len(v) != n or not all(num(x) for x in v):
                     raise bad(k, v)
@@ -148,8 +161,7 @@ class ContactModel:
                 if v not in (YAW_MODELS if k == "yaw_model" else CONE_TYPES):
                     raise bad(k, v)
             else:
-                if not num(v) or (k == "mu" and not 0 < v <= 2) or (k == "yaw_radius_m" and v <= 0) \
-                        or (k == "rolling_m" and v < 0):
+                if not num(v) or (k == "mu" and not 0 < v <= 2) or (k == "yaw_radius_m" and v <= 0):
                     raise bad(k, v)
                 v = float(v)
             kw[k] = v

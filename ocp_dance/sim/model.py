@@ -35,13 +35,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SimModel", "SOLE_THICKNESS", "build_model", "qpos_from_pinocchio"]
+__all__ = ["SimModel", "SOLE_THICKNESS", "build_model", "floor_and_sole_geoms", "qpos_from_pinocchio"]
 
 #: MuJoCo's no-slip solver iterations (see the module docstring).
 NOSLIP_ITERATIONS = 20
 
 #: [m] thickness of the sole boxes (their bottom face is the sole plane).
 SOLE_THICKNESS = 0.01
+#: [m] radius of the soles' point contacts (spheres whose lowest point is on the sole plane).
+POINT_RADIUS = 0.004
 #: [s] default simulation step.
 TIMESTEP = 0.001
 
@@ -55,7 +57,9 @@ class SimModel:
         joint_names: actuated joints, in actuator order (the Motion's / Pinocchio's order of
             ``robot.actuated_joints``).
         qpos_adr, dof_adr: (n,) addresses of those joints in ``qpos`` / ``qvel``.
-        sole_geoms: (2,) geom ids of the [left, right] sole boxes; floor_geom: the floor's.
+        sole_geoms: (2,) geom ids of the [left, right] sole boxes (their poses; they do not
+            collide); sole_side: {geom id: 0 | 1} of every point contact of the soles;
+            floor_geom: the floor's.
         kp, kd: (n,) servo gains [N m/rad, N m s/rad]; effort: (n,) force limits [N m].
         contact: the floor's :class:`~ocp_dance.contact.ContactModel`.
     """
@@ -70,6 +74,7 @@ class SimModel:
     kd: np.ndarray
     effort: np.ndarray
     contact: object = None
+    sole_side: dict = None
 
 
 def _quat_wxyz(R: np.ndarray) -> np.ndarray:
@@ -87,6 +92,47 @@ def _hinge_axis(jm) -> np.ndarray:
     if name == "JointModelRevoluteUnaligned":
         return np.asarray(jm.extract().axis, float)
     raise ValueError(f"joint type {name} is not supported by the MuJoCo model (revolute joints only)")
+
+
+def floor_and_sole_geoms(spec, worldbody, soles, contact) -> tuple[object, list[tuple[str, list[str]]]]:
+    """Add the floor plane and, per sole, its box and grid of point contacts to ``spec``.
+
+    Args:
+        spec: ``mujoco.MjSpec`` (its friction cone is set from ``contact``).
+        worldbody: the spec's world body.
+        soles: per sole, (body, centre (3,) [m], rotation (3, 3)): the sole centre and frame in
+            that body (the sole plane through the centre, its z axis out of the foot).
+        contact: the :class:`~ocp_dance.contact.ContactModel`.
+
+    Returns:
+        the floor geom, and per sole (box name, point names).
+    """
+    import mujoco
+
+    spec.option.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if contact.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL)
+    floor = worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05])
+    floor.contype, floor.conaffinity = 1, 2
+    floor.friction, floor.solref, floor.solimp = [contact.mu, 0.0, 0.0], list(contact.solref), list(contact.solimp)
+    floor.condim = 3
+    L, W = contact.sole_size
+    out = []
+    for i, (body, centre, R) in enumerate(soles):
+        side = ("left", "right")[i]
+        centre, R = np.asarray(centre, float), np.asarray(R, float)
+        box = body.add_geom(name=f"{side}_sole", type=mujoco.mjtGeom.mjGEOM_BOX,
+                            size=[L / 2, W / 2, SOLE_THICKNESS / 2], pos=(centre + R[:, 2] * SOLE_THICKNESS / 2).tolist(),
+                            quat=_quat_wxyz(R).tolist(), mass=0.0)
+        box.contype, box.conaffinity = 0, 0
+        names = []
+        for j, (x, y) in enumerate(contact.sole_points()):
+            g = body.add_geom(name=f"{side}_sole_point{j}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[POINT_RADIUS, 0, 0],
+                              pos=(centre + R @ [x, y, POINT_RADIUS]).tolist(), mass=0.0)
+            g.contype, g.conaffinity = 2, 1
+            g.friction, g.solref, g.solimp = [contact.mu, 0.0, 0.0], list(contact.solref), list(contact.solimp)
+            g.condim = 3
+            names.append(g.name)
+        out.append((box.name, names))
+    return floor, out
 
 
 def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
@@ -114,11 +160,6 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.noslip_iterations = NOSLIP_ITERATIONS
     cm = robot.contact if contact is None else contact
-    spec.option.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if cm.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL)
-    friction = [cm.mu, cm.torsional_m, cm.rolling_m]
-    floor = spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05])
-    floor.contype, floor.conaffinity = 1, 2
-    floor.friction, floor.solref, floor.solimp = friction, list(cm.solref), list(cm.solimp)
 
     bodies = {0: spec.worldbody}
     total = float(sum(pm.inertias[j].mass for j in range(pm.njoints)))
@@ -153,21 +194,14 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
             gains.append(60.0 * 9.81 * max(carried, 0.5) * 0.1)
         bodies[j] = body
 
-    # sole boxes, bottom face on the sole plane, centred on the sole centre
-    L, W = (float(x) for x in robot.sole_size)
-    sole_ids = []
+    # the floor, and per sole its box (pose) and point contacts on the sole plane
+    soles = []
     for i, frame in enumerate(robot.sole_frames):
-        fid = pm.getFrameId(frame)
-        fr = pm.frames[fid]
+        fr = pm.frames[pm.getFrameId(frame)]
         P = fr.placement
-        centre = P.translation + P.rotation @ (np.asarray(robot.sole_offsets[i], float) + [0, 0, SOLE_THICKNESS / 2])
-        g = bodies[fr.parentJoint].add_geom(name=f"{('left', 'right')[i]}_sole", type=mujoco.mjtGeom.mjGEOM_BOX,
-                                             size=[L / 2, W / 2, SOLE_THICKNESS / 2], pos=centre.tolist(),
-                                             quat=_quat_wxyz(P.rotation).tolist())
-        g.contype, g.conaffinity = 2, 1
-        g.friction, g.solref, g.solimp = friction, list(cm.solref), list(cm.solimp)
-        g.condim = 6
-        sole_ids.append(g.name)
+        soles.append((bodies[fr.parentJoint], P.translation + P.rotation @ np.asarray(robot.sole_offsets[i], float),
+                      P.rotation))
+    _floor, sole_names = floor_and_sole_geoms(spec, spec.worldbody, soles, cm)
 
     # actuated joints in the robot's (Motion's) order
     order = list(robot.actuated_joints)
@@ -184,8 +218,9 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
     model = spec.compile()
     qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in order])
     dadr = np.array([model.jnt_dofadr[model.joint(n).id] for n in order])
-    soles = np.array([model.geom(n).id for n in sole_ids])
-    return SimModel(model, order, qadr, dadr, soles, model.geom("floor").id, kp_v, kd_v, effort, cm)
+    boxes = np.array([model.geom(b).id for b, _ in sole_names])
+    side_of = {model.geom(n).id: i for i, (_, pts) in enumerate(sole_names) for n in pts}
+    return SimModel(model, order, qadr, dadr, boxes, model.geom("floor").id, kp_v, kd_v, effort, cm, side_of)
 
 
 def qpos_from_pinocchio(sim: SimModel, robot, q: np.ndarray) -> np.ndarray:

@@ -20,6 +20,13 @@ Reported (:class:`SimReport`):
   Motion's ``zmp_ref``;
 * joint tracking error, the fraction of steps with an actuator at its force limit (and per
   joint), and the real-time factor.
+
+Perturbation hooks (:mod:`ocp_dance.sim.stress`; neutral by default, the execution then the
+same to the bit): ``sim``, a model built or altered beforehand (masses, gains, floor);
+``delay_s``, an actuation delay (every command, servo target and feed-forward, applied that
+much later through a ring buffer of ``ctrl`` values; MuJoCo's servo still damps and stiffens on
+the current joint state); ``pushes``, external forces on the root body (the waist) through
+``data.xfrc_applied``.
 """
 
 from __future__ import annotations
@@ -136,8 +143,19 @@ def _waist_shift_maps(robot, Q: np.ndarray, sim: SimModel) -> np.ndarray:
     return out
 
 
+def _root_body(m) -> int:
+    """The body of the model's free joint (the base / waist)."""
+    import mujoco
+
+    free = np.flatnonzero(np.asarray(m.jnt_type) == mujoco.mjtJoint.mjJNT_FREE)
+    if not len(free):
+        raise ValueError("the model has no free joint (no floating base to push)")
+    return int(m.jnt_bodyid[free[0]])
+
+
 def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FALL_HEIGHT,
-             series_dt: float = 0.01, feedforward: bool = True, stabilizer: bool = False) -> SimReport:
+             series_dt: float = 0.01, feedforward: bool = True, stabilizer: bool = False,
+             delay_s: float = 0.0, pushes=()) -> SimReport:
     """Execute ``motion`` (a :class:`~ocp_dance.motion.Motion` of ``robot``): open loop, or with
     ``stabilizer`` the paper's horizontal waist correction from the measured ZMP error (§6.5;
     see :data:`STAB_K_ZMP`).
@@ -146,6 +164,18 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
     (``motion.plan_contact``); a ``sim`` built with another floor (``build_model(contact=...)``)
     executes it on that floor on purpose.
 
+    Perturbations (all neutral by default):
+
+    * ``sim``: a model built (``build_model(robot, contact=...)``) or altered beforehand (its
+      ``MjModel`` arrays: masses, inertias, servo gains); the commands are still computed with
+      ``sim.kp`` / ``sim.kd``, the gains the controller believes in;
+    * ``delay_s`` [s]: the commands (servo targets with the velocity lead, the feed-forward and
+      the stabilizer's correction) reach the actuators ``round(delay_s / dt)`` steps late; until
+      then the first command is held;
+    * ``pushes``: ``(t_s, force_xyz, duration_s)`` tuples: a force [N] (world axes) on the root
+      body's centre of mass (the waist) during ``[t_s, t_s + duration_s)`` of the Motion's time;
+      overlapping pushes add up.
+
     Raises:
         ValueError: the Motion is of another robot.
         ContactMismatch: ``robot.contact`` is not the Motion's plan's.
@@ -153,6 +183,8 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
     import mujoco
     import pinocchio as pin
 
+    if delay_s < 0:
+        raise ValueError(f"delay_s: expected >= 0, got {delay_s}")
     if motion.robot != robot.name or motion.q.shape[1] != robot.nq:
         raise ValueError(f"motion is for {motion.robot} (nq {motion.q.shape[1]}), not {robot.name} (nq {robot.nq})")
     plan = motion.plan_contact
@@ -162,6 +194,10 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
     m = sim.model
     d = mujoco.MjData(m)
     dt = float(m.opt.timestep)
+    n_delay = int(round(delay_s / dt))
+    ring, ring_i = None, 0  # the commands in flight (n_delay steps)
+    push_list = [(float(tp), np.asarray(f, float).reshape(3), float(du)) for tp, f, du in pushes]
+    root = _root_body(m) if push_list else None
     t_ref, Q = np.asarray(motion.t, float), np.asarray(motion.q, float)
     pm = robot.model
     jq = np.array([pm.joints[pm.getJointId(n)].idx_q for n in sim.joint_names])
@@ -202,7 +238,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
     data = pm.createData()
     plan_sole = np.array([[planar_pose(robot.sole_placement(q, side, data)) for side in ("left", "right")] for q in Q])
     C = np.asarray(motion.contact, bool)
-    sole_set = {int(g) for g in sim.sole_geoms}
+    sole_set = sim.sole_side  # the soles' point contacts: geom id -> side
     n = int(round((t_ref[-1] - t_ref[0]) / dt))
     fall_t, reason = None, ""
     slip, spin = 0.0, 0.0
@@ -229,6 +265,19 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
         d.ctrl[:] = ref + lead * vref + fk
         if shift_maps is not None:
             d.ctrl[:] += shift_maps[kn] @ e_waist
+        if n_delay:
+            cmd = d.ctrl.copy()
+            if ring is None:
+                ring = np.tile(cmd, (n_delay, 1))
+            d.ctrl[:] = ring[ring_i]
+            ring[ring_i] = cmd
+            ring_i = (ring_i + 1) % n_delay
+        if push_list:
+            f_push = np.zeros(3)
+            for tp, f, du in push_list:
+                if tp <= t < tp + du:
+                    f_push += f
+            d.xfrc_applied[root, :3] = f_push
         mujoco.mj_step(m, d)
         terr.append(np.abs(d.qpos[sim.qpos_adr] - ref))
         at_limit = np.abs(d.actuator_force) >= 0.999 * sim.effort
@@ -250,7 +299,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
             fz += f_world[2]
             mom += con.pos[:2] * f_world[2]
             if other in sole_set:
-                fz_sole[sim.sole_geoms.tolist().index(other)] += f_world[2]
+                fz_sole[sole_set[other]] += f_world[2]
         if fall_t is None and d.qpos[2] < fall_height * Q[kn][2]:
             fall_t, reason = t + dt, f"base at {d.qpos[2]:.3f} m, below {fall_height:g} of the planned {Q[kn][2]:.3f} m"
         zref = motion.zmp_ref[kn] if motion.zmp_ref is not None else np.full(2, np.nan)
