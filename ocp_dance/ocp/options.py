@@ -11,6 +11,11 @@
     max_iter = 300       # IPOPT iterations per window
     warm_start = "nominal"  # initial guess: "nominal" (leg IK of the task motion) or "baseline"
                             # (the baseline's motion, generated first)
+    execution_rounds = 2 # after the solve, the motion is executed in MuJoCo (open loop and
+                         # stabilized); where it falls, slips or spins the plan is tightened and
+                         # the dance re-solved, at most this many times (0: check only;
+                         # ocp_dance.refine)
+    execution_check = true  # false: no execution check
     [ocp.weights]        # any field of ocp_dance.ocp.problem.Weights (units there)
     [ocp.margins]        # any field of ocp_dance.ocp.problem.Margins (units there)
 """
@@ -37,6 +42,8 @@ class OcpOptions:
     codegen: bool = True
     max_iter: int = 300
     warm_start: str = "nominal"
+    execution_rounds: int = 2
+    execution_check: bool = True
     weights: Weights = field(default_factory=Weights)
     margins: Margins = field(default_factory=Margins)
 
@@ -73,19 +80,21 @@ def ocp_options(table: dict | None, source) -> OcpOptions:
         if t["landing"] not in LANDING_MODES:
             raise ProblemDefinitionError(source, "ocp.landing", f"one of {', '.join(LANDING_MODES)}, got {t['landing']!r}")
         kw["landing"] = t["landing"]
-    if "codegen" in t:
-        if not isinstance(t["codegen"], bool):
-            raise ProblemDefinitionError(source, "ocp.codegen", f"true or false, got {t['codegen']!r}")
-        kw["codegen"] = t["codegen"]
+    for key in ("codegen", "execution_check"):
+        if key in t:
+            if not isinstance(t[key], bool):
+                raise ProblemDefinitionError(source, f"ocp.{key}", f"true or false, got {t[key]!r}")
+            kw[key] = t[key]
     if "warm_start" in t:
         if t["warm_start"] not in WARM_STARTS:
             raise ProblemDefinitionError(source, "ocp.warm_start", f"one of {', '.join(WARM_STARTS)}, got {t['warm_start']!r}")
         kw["warm_start"] = t["warm_start"]
-    if "max_iter" in t:
-        v = t["max_iter"]
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ProblemDefinitionError(source, "ocp.max_iter", f"a positive integer, got {v!r}")
-        kw["max_iter"] = v
+    for key, lo in (("max_iter", 1), ("execution_rounds", 0)):
+        if key in t:
+            v = t[key]
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise ProblemDefinitionError(source, f"ocp.{key}", f"an integer >= {lo}, got {v!r}")
+            kw[key] = v
     for key, cls in (("weights", Weights), ("margins", Margins)):
         if key not in t:
             continue

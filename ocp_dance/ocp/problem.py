@@ -24,7 +24,7 @@ from ..baseline.processors import task_trajectories
 from ..errors import OcpDanceError
 from ..tasks.model import FEET, Stand, Step, TaskSequence
 
-__all__ = ["DanceProblem", "InitialState", "Margins", "References", "Weights", "knot_grid", "make_problem",
+__all__ = ["DanceProblem", "EMPHASIS", "InitialState", "emphasis_counts", "Margins", "References", "Weights", "knot_grid", "make_problem",
            "upper_body_spline"]
 
 SOLVERS = ("ipopt",)
@@ -87,6 +87,11 @@ class Margins:
             than this in the IK nominal; after the solve every pair at every knot is re-checked
             and missed ones are added and the problem re-solved.
         mid_clearance: [m] minimum swing sole-centre height at a STEP's mid time t1.
+        swing_height: [-] at every swing knot the sole centre stays at least this fraction of
+            the reference path's height (the task model's swing path, eqs. 6-9, through the
+            dancer's mid-point): a swing foot skimming the floor (the default dance's OCP lifted
+            it 2 cm where the reference and the baseline lift it 6 cm) brushes it at a few
+            millimetres of tracking error.
         yaw_friction: [-] fraction of the torsional friction limit ``mu f_z r_yaw`` (the robot's
             contact model, ``robot.contact``: the corner forces lie in its cone's inscribed
             pyramid ``|f_x|, |f_y| <= mu / sqrt(2) f_z``) the yaw
@@ -95,6 +100,11 @@ class Margins:
         velocity: [-] fraction of each joint's URDF velocity limit kept free at the knots: the
             interpolant's velocity peaks between them (by 1.2 % over a knot-level bound on the
             hip of a fast mct_dance swing).
+        knee_bend: [-] each knee keeps at least this fraction of its flexion in the robot's
+            standing posture (at ``h_w``), or ``theta_s`` if more: straight knees take away the
+            servos' and the stabilizer's authority over the waist height and make the leg's
+            height a singular function of the knee (the Charleston's plan rose 10 cm onto
+            knees 0.5 deg from theta_s within 0.5 s, and its execution fell).
         torque: [-] fraction of each optimised joint's URDF effort limit kept free at the
             knots (for the servos' corrections: without torque limits the support hip of
             Talos needed up to 1.7 times its 160 N m, and the executed dance saturated it).
@@ -105,9 +115,23 @@ class Margins:
     collision: float = 0.0
     collision_screen: float = 0.03
     mid_clearance: float = 0.02
+    swing_height: float = 0.0
     yaw_friction: float = 0.85
     velocity: float = 0.03
+    knee_bend: float = 0.0
     torque: float = 0.15
+
+
+#: what an emphasis span (``DanceProblem.emphasis``) changes at its knots: cost weights
+#: multiplied (``cop``: the CoP nearer the sole centres, ``waist_height``: the waist held at its
+#: reference), and margins raised (``knee_bend``, ``swing_height``: added to the fractions).
+EMPHASIS = {"cop": 4.0, "waist_height": 4.0, "knee_bend": 0.15, "swing_height": 0.15}
+
+
+def emphasis_counts(problem: "DanceProblem") -> np.ndarray:
+    """(K,) how many emphasis spans contain each knot."""
+    t = problem.knots
+    return np.array([sum(1 for a, b in problem.emphasis if a - 1e-9 <= tk <= b + 1e-9) for tk in t], int)
 
 
 @dataclass(frozen=True)
@@ -187,6 +211,10 @@ class DanceProblem:
         rest_start, rest_end: zero velocity and acceleration at the first / last knot.
         solver: ``"ipopt"``.
         solver_options: passed to ``casadi.nlpsol`` (``{"ipopt": {...}}`` etc.).
+        emphasis: [s] time spans ``(t0, t1)`` where the plan is tightened
+            (:data:`EMPHASIS`: there the CoP and waist-height costs are heavier and the knees
+            and the swing soles keep more room); the execution check puts them where a solved
+            motion failed in MuJoCo (:mod:`ocp_dance.refine`). Overlapping spans compound.
     """
 
     robot: Any
@@ -209,6 +237,7 @@ class DanceProblem:
     rest_end: bool = True
     solver: str = "ipopt"
     solver_options: dict = field(default_factory=dict)
+    emphasis: tuple[tuple[float, float], ...] = ()
 
     @property
     def n_knots(self) -> int:
@@ -253,7 +282,8 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
                  upper: tuple[np.ndarray, np.ndarray] | None = None, solver: str = "ipopt",
                  solver_options: dict | None = None, rest_start: bool = True, rest_end: bool = True,
                  landing: str = "free", initial: InitialState | None = None,
-                 driven: tuple[str, ...] | None = None) -> DanceProblem:
+                 driven: tuple[str, ...] | None = None,
+                 emphasis: tuple[tuple[float, float], ...] = ()) -> DanceProblem:
     """Build a :class:`DanceProblem`: knot grid, references at the knots and the IK nominal.
 
     Args:
@@ -338,7 +368,7 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
     return DanceProblem(robot, tasks, (t0, t1), float(dt_ocp), knots, landing_knots, tuple(mids), refs, q_std, free,
                         tuple(driven_out), None if upper is None else (np.asarray(upper[0], float), np.asarray(upper[1], float)),
                         landing, initial, weights or Weights(), margins or Margins(), rest_start, rest_end, solver,
-                        dict(solver_options or {}))
+                        dict(solver_options or {}), tuple((float(a), float(b)) for a, b in emphasis))
 
 
 def _leg_nominal(robot, tt, sole_pos: np.ndarray, sole_rot: np.ndarray, q0: np.ndarray):

@@ -68,7 +68,7 @@ import casadi as ca
 import numpy as np
 
 from ..tasks.model import FEET
-from .problem import DanceProblem
+from .problem import EMPHASIS, DanceProblem, emphasis_counts
 from .twin import CasadiTwin, quat_to_rot
 
 __all__ = ["COST_TERMS", "GROUPS", "Nlp", "screen_collision_pairs", "transcribe"]
@@ -95,14 +95,16 @@ GROUPS = {
     "friction_cone": "corner forces in the inscribed friction pyramid: ray weights >= 0 (bounds) [m g]",
     "yaw_friction": "per loaded foot |yaw moment about the sole centre| <= yaw_friction mu f_z r_eq (>= 0) [m g m]",
     "swing_above_floor": "swing sole corners at z >= 0 [m]",
-    "swing_clearance": "swing sole centre at z >= margins.mid_clearance at t1 [m]",
+    "swing_clearance": "swing sole centre at z >= margins.swing_height x the reference path's height, and >= "
+                       "margins.mid_clearance at t1 [m]",
     "self_collision": "leg proxy sphere distances >= margins.collision on the screened (knot, pair) set [m]",
     "no_contact_force": "zero force on a swinging foot (bounds) [m g]",
     "joint_torque_limits": "free joints' torques (inverse dynamics minus the corner forces' torques) within "
                            "1 - margins.torque of the URDF effort limits, at every knot: tau / ((1 - margin) effort) "
                            "in [-1, 1] [-]",
     "joint_position_limits": "URDF position limits (bounds) [rad]",
-    "knee_margin": "knee flexion >= theta_s + margins.joint (bounds; the margin covers the interpolant between knots) [rad]",
+    "knee_margin": "knee flexion >= max(theta_s, margins.knee_bend x standing flexion) + margins.joint (bounds; "
+                   "the margin covers the interpolant between knots) [rad]",
     "joint_velocity_limits": "URDF velocity limits times 1 - margins.velocity (bounds) [rad/s]",
     "initial_stance": "first knot's stance poses at the plan's (bounds) [m, rad]",
     "landing_fixed": "landing poses at the dancer's when problem.landing == 'fixed' (bounds) [m, rad]",
@@ -217,6 +219,14 @@ def _config_error(qa, qb):
     av, aw, bv, bw = xa[0:3], xa[3], xb[0:3], xb[3]
     vec = aw * bv - bw * av - ca.cross(av, bv)
     return ca.vertcat(pb - pa, vec, qb[7:] - qa[7:])
+
+
+def knee_flexion_min(robot, M, extra: float = 0.0) -> np.ndarray:
+    """(2,) [rad] the smallest knee flexion the OCP allows, per [left, right] knee:
+    ``max(theta_s, (margins.knee_bend + extra) * standing flexion) + margins.joint``."""
+    q0 = robot.standing_q()
+    flex = robot.knee_bend * (q0[robot.knee_q] - robot.knee_straight)
+    return np.maximum(robot.execution.theta_s, min(M.knee_bend + extra, 0.9) * flex) + M.joint
 
 
 def pyramid_rays(mu: float) -> np.ndarray:
@@ -370,7 +380,9 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     setp("wz", refs.waist_z)
     setp("wyaw", refs.waist_yaw)
     per_step = {"landing", "landing_yaw"}  # per STEP, not per second
-    setp("wterm", np.array([getattr(W, name) * (np.ones(K) if name in per_step else wk) for name in COST_TERMS]))
+    emph = emphasis_counts(P)
+    setp("wterm", np.array([getattr(W, name) * (np.ones(K) if name in per_step else wk)
+                            * EMPHASIS.get(name, 1.0) ** emph for name in COST_TERMS]))
     setp("masks", np.vstack([~contact[:, 0], ~contact[:, 1], fcontact[:, 0], fcontact[:, 1],
                              land_mask[:, 0], land_mask[:, 1]]).astype(float))
     setp("sref", refs.stance.reshape(K, 6).T)
@@ -472,9 +484,20 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     add("joint_torque_limits", out("tau"), -1.0, 1.0)
     add("swing_above_floor", ca.vertcat(*[ca.vec(cols(out(f"corner_z_{tag}"), [k for k in range(K) if not contact[k, i]]))
                                           for i, tag in enumerate("lr")]), 0.0, np.inf)
-    cl = [out("sole_z")[i, k] for k in P.mid_knots for i in range(2) if not contact[k, i]]
+    cl, cl_lb = [], []
+    mids = set(P.mid_knots)
+    for k in range(K):
+        for i in range(2):
+            if contact[k, i]:
+                continue
+            lo = min(M.swing_height + EMPHASIS["swing_height"] * emph[k], 0.9) * float(refs.sole_pos[i][k, 2])
+            if k in mids:
+                lo = max(lo, M.mid_clearance)
+            if lo > 0:
+                cl.append(out("sole_z")[i, k])
+                cl_lb.append(lo)
     if cl:
-        add("swing_clearance", ca.vertcat(*cl), M.mid_clearance, np.inf)
+        add("swing_clearance", ca.vertcat(*cl), np.array(cl_lb), np.inf)
     kc = sorted({k for k, _ in coll_pairs})
     Kc = len(kc)
     Cs = ca.MX.sym("coll", n_c, max(Kc, 1))
@@ -559,16 +582,17 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     free_q_full = list(q_idx[tq_free])
     for_k, lo_k, hi_k = [], [], []
     for k in allk:
+        flex_min = knee_flexion_min(robot, M, EMPHASIS["knee_bend"] * emph[k])
         for side, kq in enumerate(robot.knee_q):
             r_ = free_q_full.index(kq) - 1  # q row -> dq row (the quaternion has 4 q, 3 v)
             for_k.append(k * nz + r_)
             qnk = q_nom[tq_free[r_ + 1], k]
             if robot.knee_bend > 0:
-                lo_k.append(robot.knee_straight[side] + robot.execution.theta_s + M.joint - qnk)
+                lo_k.append(robot.knee_straight[side] + flex_min[side] - qnk)
                 hi_k.append(np.inf)
             else:
                 lo_k.append(-np.inf)
-                hi_k.append(robot.knee_straight[side] - robot.execution.theta_s - M.joint - qnk)
+                hi_k.append(robot.knee_straight[side] - flex_min[side] - qnk)
     bound("knee_margin", np.array(for_k, int), np.array(lo_k), np.array(hi_k))
     vm = np.tile(robot.v_max[fv] * (1.0 - M.velocity), K)
     bound("joint_velocity_limits", xi("v", range(6, nv), allk), -vm, vm)
