@@ -196,6 +196,30 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_stress(args) -> int:
+    """`stress MOTION`: the robustness suite (:mod:`ocp_dance.sim.stress`): each perturbation alone
+    and all combined, ``--trials`` seeded trials each."""
+    from .motion import Motion
+    from .sim.stress import run_stress, summary_lines
+
+    conditions = [c.strip() for c in args.conditions.split(",") if c.strip()]
+    motion = Motion.load(args.motion)
+    rep = run_stress(motion, trials=args.trials, seed=args.seed, stabilizer=args.stabilizer, conditions=conditions,
+                     jobs=args.jobs, motion_path=args.motion, progress=_say)
+    for line in summary_lines(rep):
+        _say(line)
+    d = rep.as_dict()
+    if args.json:
+        _write_atomic(Path(args.json), lambda p: p.write_text(json.dumps(d, indent=1, default=json_default) + "\n"))
+        _say(f"wrote {args.json}")
+    if args.plot:
+        from .viz import figures
+
+        _write_atomic(Path(args.plot), lambda p: figures.stress_figure(d, p))
+        _say(f"wrote {args.plot}")
+    return 0
+
+
 def cmd_robots(args) -> int:
     from .robots import describe_robots
 
@@ -211,7 +235,9 @@ def cmd_compare(args) -> int:
 
     prob = load_problem(args.problem)
     out = Path(args.out) if args.out else Path("results") / prob.name
-    cmp = run_compare(prob, out, progress=_say)
+    if args.stress_trials < 0:
+        raise OcpDanceError(f"--stress-trials: expected a whole number >= 0, got {args.stress_trials}")
+    cmp = run_compare(prob, out, progress=_say, stress_trials=args.stress_trials)
     for line in summary_lines(cmp):
         _say(line)
     return 0
@@ -336,6 +362,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("compare", help="both methods on one problem, executed in MuJoCo: compare.md/json and figures")
     p.add_argument("problem", help="problem TOML (see problems/)")
     p.add_argument("--out", help="output folder (default results/<problem name>)")
+    p.add_argument("--stress-trials", type=int, default=20,
+                   help="trials per condition of the robustness suite with the stabilizer, per method (default 20; 0: skip)")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("evaluate", help="evaluate a motion.npz (the shared evaluator)")
@@ -351,6 +379,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="correct the horizontal waist from the measured ZMP error (paper §6.5)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=cmd_simulate)
+
+    from .sim.stress import CONDITIONS
+
+    p = sub.add_parser("stress", help="robustness: execute a motion.npz in MuJoCo under seeded perturbations (mass, "
+                                      "delay, pushes, friction, gains, all combined) and report the survival")
+    p.add_argument("motion", help="motion.npz")
+    p.add_argument("--trials", type=int, default=20, help="trials per condition (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
+    p.add_argument("--stabilizer", action="store_true", help="execute with the stabilizer (default open loop)")
+    p.add_argument("--conditions", default=",".join(CONDITIONS),
+                   help=f"comma-separated subset of {','.join(CONDITIONS)} (default all)")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1; results do not depend on it)")
+    p.add_argument("--json", help="write the report (survival, per-condition failures, trial parameters) as JSON")
+    p.add_argument("--plot", help="write the figure (PNG): survival per condition, fall time per failed trial")
+    p.set_defaults(func=cmd_stress)
 
     p = sub.add_parser("bench", help="time the OCP (9 s excerpt and whole dance) against the baseline in one run")
     p.add_argument("problem", nargs="?", default=None, help="problem TOML (default: the embedded synthetic dance)")

@@ -9,7 +9,9 @@ each Motion in MuJoCo in every mode of :data:`SIM_MODES`, and writes into ``OUT`
   time of every stage;
 * ``compare.md``: one table of every evaluator and simulation metric (rows, with units; each
   row names its key in ``compare.json``) for the baseline and the OCP (columns), then the
-  compute times; it is made from the ``compare.json`` content only (:func:`markdown`);
+  robustness table (the survival per condition of the stress suite, :mod:`ocp_dance.sim.stress`,
+  with the stabilizer, the same seeds for both methods; ``robustness`` in ``compare.json``), then
+  the compute times; it is made from the ``compare.json`` content only (:func:`markdown`);
 * ``zmp.png`` (:func:`~ocp_dance.viz.figures.zmp_figure`), ``trajectories.png``
   (:func:`~ocp_dance.viz.figures.trajectories`) and ``timeline.png``
   (:func:`~ocp_dance.viz.figures.timeline`).
@@ -31,14 +33,16 @@ import numpy as np
 
 from .runs import METHODS, RunResult, run_method, write_atomic, write_json
 
-__all__ = ["FORMAT", "SIM_MODES", "Comparison", "Stages", "dancer_paths", "markdown", "motion_paths",
-           "reference_paths", "run_compare", "simulate_mode", "zmp_bounds"]
+__all__ = ["FORMAT", "SIM_MODES", "STRESS_SEED", "Comparison", "Stages", "dancer_paths", "markdown", "motion_paths",
+           "reference_paths", "robustness_lines", "run_compare", "run_stress_rows", "simulate_mode", "zmp_bounds"]
 
 FORMAT = "ocp-dance/compare@1"
 #: MuJoCo execution modes: open loop, and with the paper's §6.5 ZMP stabilizer
 SIM_MODES = ("open_loop", "stabilizer")
 #: number of numbered progress stages of :func:`run_compare`
 N_STAGES = 6
+#: the stress suite's seed, the same for both methods
+STRESS_SEED = 0
 NAMES = {"baseline": "baseline", "ocp": "OCP"}
 
 
@@ -185,7 +189,8 @@ def window_truth(truth, start_s: float | None, end_s: float | None):
 def _summary(run: RunResult) -> dict:
     r = run.report
     if run.method == "baseline":
-        return {"faults_before": sum(r.get("faults_before", {}).values()), "faults_after": sum(r.get("faults_after", {}).values()),
+        return {"success": r.get("success"),
+                "faults_before": sum(r.get("faults_before", {}).values()), "faults_after": sum(r.get("faults_after", {}).values()),
                 "faults_after_by_kind": r.get("faults_after", {}), "rule_firings": len(r.get("refinement_log", [])),
                 "rounds": len(r.get("rounds", []))}
     worst = max((v for v in (r.get("violations") or {}).values() if v is not None), default=None)
@@ -195,8 +200,33 @@ def _summary(run: RunResult) -> dict:
             "solve_s": r.get("timings_s", {}).get("solve_s")}
 
 
+def run_stress_rows(runs: dict[str, RunResult], trials: int, sub: Callable[[str], None], jobs: int = 1) -> tuple[dict, dict]:
+    """The stress suite (:func:`~ocp_dance.sim.stress.run_stress`, with the stabilizer, seed
+    :data:`STRESS_SEED`) on each method's motion: the ``robustness`` entry of ``compare.json`` and
+    the wall time per method."""
+    from .sim.stress import CONDITIONS, run_stress
+
+    if trials <= 0:
+        return {"trials": 0, "status": "not run (--stress-trials 0)", "methods": {}}, {}
+    rows: dict[str, Any] = {"trials": trials, "seed": STRESS_SEED, "stabilizer": True, "conditions": list(CONDITIONS),
+                            "methods": {}}
+    walls = {}
+    for method, run in runs.items():
+        if run.motion is None:
+            rows["methods"][method] = {"status": "no motion"}
+            continue
+        t0 = time.perf_counter()
+        rep = run_stress(run.motion, trials=trials, seed=STRESS_SEED, stabilizer=True, jobs=jobs,
+                         motion_path=str(run.paths.get("motion", "")) or None)
+        walls[method] = time.perf_counter() - t0
+        rows["methods"][method] = {"status": "ok", **rep.as_dict()}
+        sub(f"{NAMES[method]} stress ({trials} trials per condition, stabilizer): "
+            + ", ".join(f"{c} {100 * r.survival:.0f} %" for c, r in rep.conditions.items()) + f" in {walls[method]:.1f} s")
+    return rows, walls
+
+
 def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = _print, stages: Stages | None = None,
-                truth=None) -> Comparison:
+                truth=None, stress_trials: int = 20, stress_jobs: int = 1) -> Comparison:
     """Recognize once, run both methods, simulate each Motion in every mode, write the comparison.
 
     Args:
@@ -207,6 +237,8 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
             :data:`N_STAGES`), default a new one.
         truth: the synthetic dancer's ground truth (whole dance) for the timeline, or None
             (then regenerated for a synthetic capture).
+        stress_trials: trials per condition of the robustness suite on each motion (0: skipped).
+        stress_jobs: its worker processes.
 
     Returns:
         :class:`Comparison`. Input errors raise :class:`~ocp_dance.errors.OcpDanceError`;
@@ -234,7 +266,8 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
             sub(f"{NAMES[method]} FAILED: {runs[method].error}; the comparison goes on without its motion")
         timings[method] = {k: v for k, v in runs[method].timings.items() if k != "prepare_s"}
 
-    st("MuJoCo execution: " + ", ".join(m.replace("_", " ") for m in SIM_MODES) + " for each motion")
+    st("MuJoCo execution: " + ", ".join(m.replace("_", " ") for m in SIM_MODES) + " for each motion"
+       + (f"; stress suite ({stress_trials} trials per condition, stabilizer)" if stress_trials > 0 else ""))
     sims: dict[str, dict[str, Any]] = {}
     sim_rows: dict[str, dict[str, dict]] = {}
     timings["simulation_s"] = {}
@@ -253,6 +286,7 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
             sub(f"{NAMES[method]} {mode.replace('_', ' ')}: "
                 + ("completed" if rep.completed else f"FELL at {rep.fall_t_s:.2f} s ({rep.fall_reason})")
                 + f" in {wall:.1f} s")
+    robustness, timings["stress_s"] = run_stress_rows(runs, stress_trials, sub, jobs=stress_jobs)
 
     st("figures: zmp.png, trajectories.png, timeline.png")
     t0 = time.perf_counter()
@@ -279,6 +313,7 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
                         "simulation": sim_rows[m]}
                     for m, r in runs.items()},
         "sim_modes": list(SIM_MODES),
+        "robustness": robustness,
         "timings_s": timings,
         "files": {k: str(p) for k, p in files.items()},
     }
@@ -336,6 +371,9 @@ def summary_lines(cmp: Comparison) -> list[str]:
             rep = row["report"]
             parts.append(f"{mode.replace('_', ' ')}: " + ("completed" if rep["completed"] else
                                                           f"fell at {rep['fall_t_s']:.2f} s ({rep['fall_reason']})"))
+        rob = (cmp.data.get("robustness") or {}).get("methods", {}).get(m, {})
+        if rob.get("status") == "ok" and rob.get("survival") is not None:
+            parts.append(f"stress survival (combined) {100 * rob['survival']:.0f} %")
         lines.append(f"{NAMES[m]}: ok, " + "; ".join(parts))
     lines.append(f"compare in {cmp.data['timings_s']['total_s']:.1f} s")
     lines.append("files: " + ", ".join(str(p) for p in cmp.files.values()))
@@ -527,6 +565,8 @@ def markdown(data: dict) -> str:
             vals = [r["report"].get(k) if "report" in r else "—" for r in runs]
             row(SIM_LABELS.get(k) or _label(k), f"simulation.{mode}.report.{k}", k, vals)
 
+    lines += robustness_lines(data, methods)
+
     T = data["timings_s"]
     lines += ["", "Compute time (wall clock, this machine):", "", "| stage | time [s] |", "|---|---|",
               f"| recognition: capture, tasks, scale, upper body (shared by both methods) | {T['prepare_s']:.1f} |"]
@@ -538,5 +578,45 @@ def markdown(data: dict) -> str:
     for m in methods:
         for mode, s in T.get("simulation_s", {}).get(m, {}).items():
             lines.append(f"| {NAMES[m]}: MuJoCo {mode.replace('_', ' ')} | {s:.1f} |")
+    for m in methods:
+        if m in T.get("stress_s", {}):
+            lines.append(f"| {NAMES[m]}: stress suite | {T['stress_s'][m]:.1f} |")
     lines += [f"| figures | {T['figures_s']:.1f} |", f"| total | {T['total_s']:.1f} |", ""]
     return "\n".join(lines)
+
+
+def robustness_lines(data: dict, methods: list[str]) -> list[str]:
+    """The robustness table of ``compare.md``: per condition of the stress suite (rows) each
+    method's survival (columns), from ``compare.json``'s ``robustness``."""
+    from .sim.stress import CONDITIONS, StressSettings
+
+    rob = data.get("robustness")
+    if not rob or not rob.get("trials"):
+        return ["", "Robustness: " + ((rob or {}).get("status") or "not run") + "."]
+    R = rob["methods"]
+    lines = ["", f"Robustness (`robustness` in `compare.json`; `ocp-dance stress MOTION --stabilizer --trials "
+                 f"{rob['trials']} --seed {rob['seed']}`): each perturbation alone and all combined, "
+                 f"{rob['trials']} seeded trials per condition (the same draws for both methods), executed with "
+                 "the stabilizer; survival = fraction of the trials completed without a fall.", "",
+             "| condition | perturbation | " + " | ".join(NAMES[m] for m in methods) + " |",
+             "|---|---|" + "---|" * len(methods)]
+    first = next((R[m] for m in methods if R.get(m, {}).get("status") == "ok"), {})
+    desc = first.get("perturbations") or StressSettings().describe()
+    conds = rob.get("conditions") or list(CONDITIONS)
+
+    def surv_cell(m: str, c: str) -> str:
+        r = R.get(m, {"status": "not run"})
+        if r.get("status") != "ok":
+            return r.get("status", "not run")
+        cc = r["conditions"].get(c)
+        if cc is None:
+            return "not run"
+        s = f"{100 * cc['survival']:.0f} % ({cc['survived']}/{cc['trials']})"
+        if cc["failures"]:
+            f = cc["failures"][0]
+            s += f"; first fall trial {f['trial']} at {f['time_s']:.2f} s"
+        return s
+
+    for c in conds:
+        lines.append(f"| {c} | {desc.get(c, '')} | " + " | ".join(surv_cell(m, c) for m in methods) + " |")
+    return lines

@@ -1,5 +1,6 @@
 """`ocp-dance compare` on a short window of the synthetic dancer: both methods, both MuJoCo modes,
-the table made from compare.json's values, the figures; a failed OCP is recorded, not fatal."""
+the robustness suite (few trials), the table made from compare.json's values, the figures; a
+failed OCP is recorded, not fatal."""
 
 from __future__ import annotations
 
@@ -22,16 +23,20 @@ SHORT = ('capture = "synthetic"\nseed = 1\nrobot = "talos"\nend_s = 2.0\n'
          '[baseline]\nmax_rounds = 3\n[ocp]\ndt_ocp = 0.05\n')
 METHODS = ("baseline", "ocp")
 FACTOR = {"mm": 1e3, "deg": 180 / math.pi, "s": 1.0, "": 1.0, "count": 1.0}
+#: trials per condition of the robustness suite (few: the section is exercised, not measured)
+STRESS_TRIALS = 1
 
 
 def recording_simulate(calls: list):
-    """The real ``simulate``, recording (method, stabilizer) of each call."""
+    """The real ``simulate``, recording (method, stabilizer) of each unperturbed call (the stress
+    suite's trials pass their own model and run in worker processes)."""
     from ocp_dance.sim import run
 
     real = run.simulate
 
     def simulate(motion, robot, stabilizer=False, **kw):
-        calls.append((motion.method, stabilizer))
+        if "sim" not in kw:
+            calls.append((motion.method, stabilizer))
         return real(motion, robot, stabilizer=stabilizer, **kw)
 
     return simulate
@@ -52,7 +57,7 @@ def short(tmp_path_factory):
     calls: list = []
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr("ocp_dance.sim.run.simulate", recording_simulate(calls))
-        code, out, err = run_cli("compare", prob, "--out", d / "out")
+        code, out, err = run_cli("compare", prob, "--out", d / "out", "--stress-trials", STRESS_TRIALS)
     return {"dir": d / "out", "code": code, "stdout": out, "stderr": err, "calls": calls, "problem": prob}
 
 
@@ -131,6 +136,7 @@ def test_compare_writes_both_methods_and_modes(short):
     out = short["stdout"]
     for i in range(1, 7):
         assert f"[{i}/6]" in out
+    assert t["stress_s"]["baseline"] > 0 and t["stress_s"]["ocp"] > 0
     files_line = next(line for line in out.splitlines() if line.startswith("files:"))
     for f in ("compare.md", "compare.json", "zmp.png", "trajectories.png", "timeline.png"):
         assert f in files_line
@@ -178,6 +184,58 @@ def test_table_shows_the_json_values(short):
     assert f"| total | {T['total_s']:.1f} |" in md
 
 
+def test_robustness_section(short):
+    """Both motions through the stress suite with the stabilizer, the same seed and draws: in
+    compare.json under `robustness`, and in compare.md one row per condition, both methods side
+    by side, showing compare.json's survival."""
+    from ocp_dance.sim.stress import CONDITIONS
+
+    d = short["dir"]
+    data = json.loads((d / "compare.json").read_text())
+    rob = data["robustness"]
+    assert rob["trials"] == STRESS_TRIALS and rob["stabilizer"] is True and rob["conditions"] == list(CONDITIONS)
+    R = rob["methods"]
+    assert set(R) == set(METHODS)
+    for m in METHODS:
+        r = R[m]
+        assert r["status"] == "ok" and r["stabilizer"] is True and r["trials"] == STRESS_TRIALS
+        assert r["seed"] == rob["seed"] and r["motion"].endswith(f"{m}/motion.npz")
+        assert list(r["conditions"]) == list(CONDITIONS)
+        assert r["survival"] == r["conditions"]["combined"]["survival"]
+        for c in r["conditions"].values():
+            assert 0.0 <= c["survival"] <= 1.0 and len(c["runs"]) == STRESS_TRIALS
+    # the same draws for both methods (the push times too: both motions span the same time)
+    assert R["baseline"]["duration_s"] == R["ocp"]["duration_s"]
+    for c in CONDITIONS:
+        assert [x["params"] for x in R["baseline"]["conditions"][c]["runs"]] == \
+            [x["params"] for x in R["ocp"]["conditions"][c]["runs"]], c
+    md = (d / "compare.md").read_text()
+    assert "Robustness (`robustness`" in md
+    for c in CONDITIONS:
+        row = next(line for line in md.splitlines() if line.startswith(f"| {c} |"))
+        cells = [x.strip() for x in row.strip("|").split("|")]
+        for m, cell in zip(METHODS, cells[2:]):
+            cc = R[m]["conditions"][c]
+            assert cell.startswith(f"{100 * cc['survival']:.0f} % ({cc['survived']}/{cc['trials']})"), (c, m, cell)
+    assert f"| OCP: stress suite | {data['timings_s']['stress_s']['ocp']:.1f} |" in md
+    assert any("stress survival (combined)" in line for line in short["stdout"].splitlines())
+
+
+def test_robustness_table_without_a_motion():
+    """A method without a motion is a "no motion" cell in every row of the robustness table."""
+    from ocp_dance.compare import robustness_lines
+    from ocp_dance.sim.stress import CONDITIONS
+
+    conds = {c: {"survival": 0.5, "survived": 1, "trials": 2, "failures": [{"trial": 1, "time_s": 3.25, "cause": "x"}]}
+             for c in CONDITIONS}
+    data = {"robustness": {"trials": 2, "seed": 0, "conditions": list(CONDITIONS),
+                           "methods": {"baseline": {"status": "ok", "conditions": conds}, "ocp": {"status": "no motion"}}}}
+    lines = robustness_lines(data, list(METHODS))
+    for c in CONDITIONS:
+        row = next(line for line in lines if line.startswith(f"| {c} |"))
+        assert row.endswith("| 50 % (1/2); first fall trial 1 at 3.25 s | no motion |"), row
+
+
 def test_figures_are_pictures(short):
     """zmp.png, trajectories.png and timeline.png are drawn pictures."""
     for f in ("zmp.png", "trajectories.png", "timeline.png"):
@@ -200,7 +258,7 @@ def test_ocp_failure_is_recorded_and_compare_goes_on(tmp_path):
     calls: list = []
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr("ocp_dance.sim.run.simulate", recording_simulate(calls))
-        code, out, err = run_cli("compare", prob, "--out", tmp_path / "cmp")
+        code, out, err = run_cli("compare", prob, "--out", tmp_path / "cmp", "--stress-trials", 0)
     assert code == 0, err
     data = json.loads((tmp_path / "cmp" / "compare.json").read_text())
     o = data["methods"]["ocp"]
@@ -212,6 +270,8 @@ def test_ocp_failure_is_recorded_and_compare_goes_on(tmp_path):
     assert "| ok | FAILED (exit 3): OCP failed" in row
     assert table_rows(md)["evaluation.zmp_margin_min_m"][2] == "—"
     assert "OCP: FAILED (exit 3)" in out
+    assert data["robustness"]["trials"] == 0 and data["robustness"]["methods"] == {}
+    assert "Robustness: not run (--stress-trials 0)." in md
     for f in ("zmp.png", "trajectories.png", "timeline.png"):
         assert_picture(tmp_path / "cmp" / f)
 

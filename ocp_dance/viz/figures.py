@@ -258,3 +258,51 @@ def trajectories(paths: dict, path: str | Path, dancer: dict | None = None, refe
             ax[r, c].grid(alpha=0.3)
         ax[2, c].set_xlabel("time [s]")
     return _save(fig, path, title, dpi=90)
+
+
+def stress_figure(report: dict, path: str | Path, title: str | None = None) -> Path:
+    """The robustness suite (:mod:`ocp_dance.sim.stress`): survival rate per condition (bars), and
+    the fall time of every failed trial per condition (points; the Motion's duration dashed).
+
+    Args:
+        report: :meth:`~ocp_dance.sim.stress.StressReport.as_dict`.
+        path: PNG to write.
+    """
+    plt = _plt()
+    conds = report["conditions"]
+    names = list(conds)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(13, 4.5), gridspec_kw={"width_ratios": [1, 1.4]})
+    surv = [100 * conds[n]["survival"] for n in names]
+    colors = ["C3" if n == "combined" else "C0" for n in names]
+    bars = a.bar(names, surv, color=colors)
+    for bar, n in zip(bars, names):
+        c = conds[n]
+        a.annotate(f"{c['survived']}/{c['trials']}", (bar.get_x() + bar.get_width() / 2, bar.get_height()),
+                   xytext=(0, 3), textcoords="offset points", ha="center", fontsize=8)
+    a.set_ylim(0, 110)
+    a.set_ylabel("survival [% of trials]")
+    a.set_title(f"survival per condition ({report['trials']} trials, seed {report['seed']})")
+    a.grid(alpha=0.3, axis="y")
+    any_fall = False
+    for k, n in enumerate(names):
+        f = conds[n]["failures"]
+        if f:
+            any_fall = True
+            b.scatter([x["trial"] for x in f], [x["time_s"] for x in f], label=n, color=f"C{k}", s=25,
+                      marker="x" if n == "combined" else "o")
+    if report.get("duration_s") is not None:
+        b.axhline(report["duration_s"], color="k", ls="--", lw=0.8, label="end of the motion")
+    if not any_fall:
+        b.text(0.5, 0.5, "no falls", ha="center", va="center", transform=b.transAxes)
+    b.set_xlim(-0.5, report["trials"] - 0.5)
+    b.set_ylim(0, 1.05 * (report.get("duration_s") or 1.0))
+    b.set_xlabel("trial")
+    b.set_ylabel("fall time [s]")
+    b.set_title("falls: time per trial")
+    b.grid(alpha=0.3)
+    from matplotlib.ticker import MaxNLocator
+
+    b.xaxis.set_major_locator(MaxNLocator(integer=True))
+    b.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    mode = "stabilizer" if report.get("stabilizer") else "open loop"
+    return _save(fig, path, title or f"stress: {report.get('motion') or 'motion'} ({report.get('robot')}, {mode})", dpi=90)
