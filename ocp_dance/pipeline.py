@@ -62,6 +62,10 @@ class Prepared:
     upper_report: dict = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    #: the lateral placement's mapping (``[execution] stance_width``): ``mode`` ("robot" or
+    #: "scaled") and, for "robot", the widths and the per-STEP shifts
+    #: (:func:`ocp_dance.scale.adapt_stance_width`); also in ``tasks.extra["robot_space"]``
+    stance_width: dict = field(default_factory=dict)
 
     def robot_xy(self, xy: np.ndarray) -> np.ndarray:
         """(N, 2) capture-frame horizontal positions in the robot's space: scaled by ``scale``
@@ -94,7 +98,8 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     from .retarget.upper_body import retarget_upper_body
     from .robots import load_robot
     from .robots.registry import ExecutionParams, RobotConfigError
-    from .scale import dancer_leg_length, robot_sequence
+    from .ocp.options import ocp_options
+    from .scale import STANCE_WIDTH_MODES, dancer_leg_length, robot_sequence, stance_summary
     from .tasks.recognize import recognize
 
     say = progress or (lambda s: None)
@@ -105,9 +110,15 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     scale_override = ex.pop("scale", None)
     lead_s = ex.pop("lead_s", 1.5)
     cutoff = ex.pop("upper_body_cutoff_hz", UPPER_BODY_CUTOFF_HZ)
+    stance_width = ex.pop("stance_width", "robot")
     for key, v in (("scale", scale_override), ("lead_s", lead_s), ("upper_body_cutoff_hz", cutoff)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or v <= 0):
             raise ProblemDefinitionError(problem.path, f"execution.{key}", f"expected a positive number, got {v!r}")
+    if not isinstance(stance_width, str) or stance_width not in STANCE_WIDTH_MODES:
+        modes = ", ".join(repr(m) for m in STANCE_WIDTH_MODES)
+        raise ProblemDefinitionError(problem.path, "execution.stance_width", f"expected one of {modes}, got {stance_width!r}")
+    # a crossing step keeps the legs as far apart as the OCP does (its margins.collision)
+    margin = ocp_options(problem.tables.get("ocp"), problem.path).margins.collision
     if ex:
         try:
             params = ExecutionParams.from_table(ex, problem.path, "execution", base=robot.execution)
@@ -137,8 +148,12 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     mm = resolve_markers(cap, problem.markers)
     leg = dancer_leg_length(cap, mm, rec.floor_z)
     scale = float(scale_override) if scale_override is not None else robot.leg_length / leg
-    seq = robot_sequence(rec.tasks, robot, scale, float(lead_s))
-    say(f"robot {robot.name}: scale {scale:.3f} (robot leg {robot.leg_length:.3f} m / dancer leg {leg:.3f} m)")
+    t0 = time.perf_counter()
+    seq = robot_sequence(rec.tasks, robot, scale, float(lead_s), stance_width=stance_width, collision_margin=margin)
+    stance = seq.extra["robot_space"]["stance_width"]
+    timings["stance_width_s"] = time.perf_counter() - t0
+    say(f"robot {robot.name}: scale {scale:.3f} (robot leg {robot.leg_length:.3f} m / dancer leg {leg:.3f} m); "
+        + stance_summary(stance))
 
     t0 = time.perf_counter()
     ub = retarget_upper_body(cap, robot, problem.markers)
@@ -175,7 +190,8 @@ def prepare(problem: Problem, progress=None) -> Prepared:
         + "; ".join(f"{side} arm collisions at {len(r.frames_before)} -> {len(r.frames_after)} checked frames, "
                                      f"abduction up to {r.max_abduction:.2f} rad" for side, r in avoid.sides.items()))
     timings["retarget_s"] = time.perf_counter() - t0
-    return Prepared(problem, cap, rec, robot, scale, leg, float(lead_s), seq, ut, uq, report, timings)
+    return Prepared(problem, cap, rec, robot, scale, leg, float(lead_s), seq, ut, uq, report, timings,
+                    stance_width=stance)
 
 
 def _blend_lead(robot, t: np.ndarray, q: np.ndarray, lead: float, end: float, dt: float):
