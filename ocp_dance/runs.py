@@ -5,7 +5,7 @@ recognition (:func:`ocp_dance.pipeline.prepare`, skipped when a :class:`Prepared
 so that a comparison recognizes the dance once), generation, evaluation, and the files
 ``motion.npz``, ``tasks.json`` (the dancer's tasks, robot space), ``tasks_refined.json`` and
 ``report.json``. Each returns a :class:`RunResult`; the command line maps it to the exit status
-(0, or :data:`EXIT_SOLVER` when the OCP failed, with ``RunResult.error`` as the message).
+(0, or :data:`EXIT_SOLVER` when the method failed, with ``RunResult.error`` as the message).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from .motion import json_default
 
 __all__ = ["EXIT_SOLVER", "METHODS", "RunResult", "run_baseline", "run_method", "run_ocp", "write_atomic"]
 
-#: exit status of a solver failure (no Motion written)
+#: exit status of a generation failure (the OCP's solver or the baseline's filters; no Motion written)
 EXIT_SOLVER = 3
 METHODS = ("baseline", "ocp")
 
@@ -57,13 +57,14 @@ class RunResult:
     Attributes:
         method: ``"baseline"`` or ``"ocp"``.
         out: the output folder.
-        code: 0 on success, :data:`EXIT_SOLVER` when the OCP failed (then no ``motion``).
+        code: 0 on success, :data:`EXIT_SOLVER` when the method failed (then no ``motion``).
         report: the ``report.json`` content.
         motion: the generated :class:`~ocp_dance.motion.Motion`, or None on failure.
         evaluation: the evaluator's :class:`~ocp_dance.evaluate.Evaluation` (metrics and the
             time series for figures), or None on failure.
         paths: name -> file written by this run (``motion``, ``tasks``, ``tasks_refined``,
-            ``report``, and on failure ``failed_iterate``, ``best_iterate``).
+            ``report``; on failure the OCP's ``failed_iterate``, ``best_iterate``, the
+            baseline's ``failed_motion``, ``best_motion``).
         error: one line saying what failed (``code != 0``), else None.
         timings: [s] ``prepare_s`` (0 when a Prepared was passed in), ``generation_s``
             (OCP: build, solve and warm start), ``evaluation_s``, ``total_s`` (of this call).
@@ -108,14 +109,25 @@ def run_baseline(prob, out: str | Path, prep=None, progress: Callable[[str], Non
                  csv: bool = False) -> RunResult:
     """The paper's generation system (``solve --method baseline``).
 
+    On success writes ``motion.npz`` (and ``motion.csv`` with ``csv``), ``tasks.json``,
+    ``tasks_refined.json`` and ``report.json`` (``success`` true). On failure nothing claims
+    success, as for the OCP: the ZMP filter diverged or ended above ``[baseline] zmp_fail_m``
+    in the final round, or the evaluator finds the ZMP outside the support polygon by more
+    than ``zmp_margin_tol_m`` or undefined in contact (:func:`~ocp_dance.baseline.generate.baseline_failure`).
+    Then no ``motion.npz`` is written (an existing one is left untouched, with a warning that
+    it is from an earlier run), the last round's motion goes to ``failed_motion.npz`` and the
+    best round's to ``best_motion.npz``, ``report.json`` has ``success`` false and ``failure``
+    (the reason; ``evaluation`` is that of the failed motion), the tasks files are written as
+    on success, and the result has code :data:`EXIT_SOLVER`, no motion and a one-line ``error``.
+
     Args:
         prob: a :class:`~ocp_dance.problem.Problem`.
         out: output folder (created).
         prep: the problem's :class:`~ocp_dance.pipeline.Prepared`, or None to prepare here.
         progress: callable(str) for progress lines, or None.
-        csv: also write ``motion.csv`` (t, q).
+        csv: also write ``motion.csv`` (t, q) (success only).
     """
-    from .baseline.generate import generate, options_from_table
+    from .baseline.generate import baseline_failure, generate, options_from_table
     from .evaluate import evaluate, format_report
 
     say = progress or (lambda s: None)
@@ -130,7 +142,9 @@ def run_baseline(prob, out: str | Path, prep=None, progress: Callable[[str], Non
     ev = evaluate(res.motion, prep.tasks, prep.robot)
     t_eval = time.perf_counter() - t0
     report = dict(res.report)
+    failure = baseline_failure(report, ev.metrics, opts)
     report.update({
+        "success": failure is None, "failure": failure,
         "problem": str(prob.path), "robot": prep.robot.name, "scale": prep.scale, "dancer_leg_m": prep.dancer_leg_m,
         "lead_s": prep.lead_s, "recognition": prep.recognition.tasks.counts(),
         "recognition_warnings": prep.recognition.warnings, "upper_body": {k: v for k, v in prep.upper_report.items() if k != "joints"},
@@ -139,25 +153,44 @@ def run_baseline(prob, out: str | Path, prep=None, progress: Callable[[str], Non
     })
     res.motion.stats = report
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"motion": out / "motion.npz", "tasks": out / "tasks.json", "tasks_refined": out / "tasks_refined.json",
-             "report": out / "report.json"}
+    paths = {"tasks": out / "tasks.json", "tasks_refined": out / "tasks_refined.json", "report": out / "report.json"}
     write_atomic(paths["tasks"], lambda p: prep.tasks.save(p))  # the dancer's, robot space
     write_atomic(paths["tasks_refined"], lambda p: res.tasks.save(p))  # after skill refinement
+    fb, fa = report["faults_before"], report["faults_after"]
+    timings = {"prepare_s": t_prep, "generation_s": t_gen, "evaluation_s": t_eval}
+    if failure is not None:
+        report["evaluation_of"] = "failed_motion.npz"
+        paths["failed_motion"] = out / "failed_motion.npz"
+        paths["best_motion"] = out / "best_motion.npz"
+        write_atomic(paths["failed_motion"], lambda p: res.motion.save(p))
+        best = res.best_motion if res.best_motion is not None else res.motion
+        best.stats = report  # report["best_round"] says which round it is
+        write_atomic(paths["best_motion"], lambda p: best.save(p))
+        write_json(paths["report"], report)
+        say(f"faults before refinement: {sum(fb.values())} {fb}")
+        say(f"faults after refinement:  {sum(fa.values())} {fa} ({len(report['refinement_log'])} rule firings)")
+        for line in format_report(ev.metrics):
+            say("  " + line)
+        if (out / "motion.npz").exists():
+            say(f"warning: {out / 'motion.npz'} is from an earlier run, not this one (left untouched)")
+        error = (f"baseline failed: {failure}; best round {res.best_round} in {paths['best_motion']}, "
+                 f"last in {paths['failed_motion']}")
+        timings["total_s"] = time.perf_counter() - t_all
+        return RunResult("baseline", out, EXIT_SOLVER, report, None, None, paths, error, timings)
+    paths["motion"] = out / "motion.npz"
     write_atomic(paths["motion"], lambda p: res.motion.save(p))
     write_json(paths["report"], report)
     if csv:
         paths["csv"] = out / "motion.csv"
         write_atomic(paths["csv"], lambda p: res.motion.save_csv(p))
-    fb, fa = report["faults_before"], report["faults_after"]
     say(f"faults before refinement: {sum(fb.values())} {fb}")
     say(f"faults after refinement:  {sum(fa.values())} {fa} ({len(report['refinement_log'])} rule firings)")
     for line in format_report(ev.metrics):
         say("  " + line)
     say(f"wrote {paths['motion']}, {paths['tasks']} (dancer's tasks, robot space), {paths['tasks_refined']}, "
         f"{paths['report']} in {report['timings_s']['total_s']:.1f} s")
-    return RunResult("baseline", out, 0, report, res.motion, ev, paths,
-                     timings={"prepare_s": t_prep, "generation_s": t_gen, "evaluation_s": t_eval,
-                              "total_s": time.perf_counter() - t_all})
+    timings["total_s"] = time.perf_counter() - t_all
+    return RunResult("baseline", out, 0, report, res.motion, ev, paths, timings=timings)
 
 
 def run_ocp(prob, out: str | Path, prep=None, progress: Callable[[str], None] | None = _print,

@@ -86,6 +86,9 @@ def test_solve_short_synthetic_dance(tmp_path, capsys):
     assert m.method == "baseline" and m.q.shape[1] == load_robot("talos").model.nq
     assert m.dt == pytest.approx(0.005)
     rep = json.loads((out / "report.json").read_text())
+    assert rep["success"] is True and rep["failure"] is None
+    assert not any(r["zmp_diverged"] for r in rep["rounds"])  # the divergence guard stays silent
+    assert not (out / "best_motion.npz").exists() and not (out / "failed_motion.npz").exists()
     hist = rep["rounds"][-1]["zmp_filter"]
     assert hist[-1][1] < 0.005 < hist[0][1]
     assert not any(k.startswith(("joint_range", "self_collision")) for k in rep["faults_after"])

@@ -24,6 +24,17 @@ time, task, fault kind, parameter, old -> new):
     away from the support foot (r1 and R1 when the collision comes before the mid-point; when
     the rotation gains less than 5 mm sideways, r_f moves 1.5 cm sideways), and R_f turns
     toward the support foot's heading, so that the swing foot's inner toe or heel moves away.
+
+Failure (nothing claims success): the ZMP filter stops a pass as soon as it diverges (see
+:mod:`.zmp_filter`: in practice the balance asks for a waist the legs cannot reach, which the
+fault checks then report as reach / knee faults, and refinement acts on them); a diverged
+pass skips the yaw filter. Every round's motion is ranked (a round whose filter ended below
+``zmp_fail_m`` without diverging beats one that did not; then fewer faults; then the smaller
+final ZMP error max) and the best one is kept apart. The generation has failed when the final
+round's filter diverged or ended above ``zmp_fail_m``: :class:`GenerationResult` then has
+``success`` False, ``failure`` says why in one line, and ``best_motion`` is the best round's
+motion (``motion`` stays the last round's). :func:`baseline_failure` adds the evaluator's
+test (ZMP margin) that :func:`ocp_dance.runs.run_baseline` applies.
 """
 
 from __future__ import annotations
@@ -46,7 +57,7 @@ from ..util import true_runs
 from ..zmp import multibody_zmp
 from .desired_zmp import desired_zmp
 from .processors import relative, task_trajectories, wrap
-from .zmp_filter import compensate
+from .zmp_filter import DIVERGE_FACTOR, DIVERGE_MIN, compensate
 
 SIDES = ("left", "right")
 
@@ -58,6 +69,12 @@ class BaselineOptions:
     zmp_max_iter: int = 8  # ZMP filter iterations per pass
     zmp_tol: float = 0.002  # [m] stop when the ZMP error max is below this
     zmp_boundary: str = "zero"  # tridiagonal boundary of the ZMP filter
+    # ZMP filter divergence guard: a pass stops when its error max exceeds zmp_diverge_factor
+    # times the best so far and zmp_diverge_m [m] (or is non-finite); 0 disables the factor test
+    zmp_diverge_factor: float = DIVERGE_FACTOR
+    zmp_diverge_m: float = DIVERGE_MIN
+    zmp_fail_m: float = 0.05  # [m] the final ZMP filter error max above this is a failure
+    zmp_margin_tol_m: float = 0.01  # [m] an evaluator ZMP margin below minus this is a failure
     yaw_filter: bool = True  # yaw-moment compensation on the torso yaw (single support)
     yaw_smooth: float = 5.0  # yaw filter: weight of torso-yaw acceleration changes between frames
     refine: bool = True  # skill refinement rules
@@ -87,9 +104,13 @@ class Fault:
 class GenerationResult:
     """Output of :func:`generate`."""
 
-    motion: Motion
+    motion: Motion  # the last round's
     tasks: TaskSequence  # the refined sequence (robot space)
     report: dict[str, Any]
+    success: bool = True  # False: the ZMP filter diverged or did not converge in the final round
+    failure: str | None = None  # one line saying what failed
+    best_motion: Motion | None = None  # the best round's motion (see the module docstring)
+    best_round: int = 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -146,15 +167,21 @@ class _Pass:
         Q, _ = self.solve(waist_xy)
         return multibody_zmp(self.robot.model, Q, self.dt, undefined="nan")
 
-    def run(self):
+    def compensate(self, waist0: np.ndarray, status: dict):
+        """The ZMP filter from ``waist0``; returns (waist, Q, infos, history), ``status`` filled."""
+        o = self.opts
         waist, hist = compensate(
-            self.zmp_ref, self.compute_zmp, self.waist0, self.dt,
-            max_iter=self.opts.zmp_max_iter, tol=self.opts.zmp_tol, boundary=self.opts.zmp_boundary,
+            self.zmp_ref, self.compute_zmp, waist0, self.dt, max_iter=o.zmp_max_iter, tol=o.zmp_tol,
+            boundary=o.zmp_boundary, diverge_factor=o.zmp_diverge_factor, diverge_min=o.zmp_diverge_m,
+            status=status,
         )
         if self.last is None or not np.array_equal(self.last[0], waist):
             self.solve(waist)
         _, Q, infos = self.last
         return waist, Q, infos, hist
+
+    def run(self, status: dict):
+        return self.compensate(self.waist0, status)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -430,14 +457,19 @@ def generate(robot, seq: TaskSequence, upper_t: np.ndarray | None = None, upper_
     refiner = Refiner(opts, checker)
     rounds = []
     first_faults = None
+    best = None  # (rank, round, Q, contact, zmp_ref) of the best round so far
     cur = copy.deepcopy(seq)
     for rnd in range(opts.max_rounds + 1):
         t0 = time.perf_counter()
         gp = _Pass(robot, cur, t, uq, opts)
-        waist, Q, infos, hist = gp.run()
+        st1: dict = {}
+        waist, Q, infos, hist = gp.run(st1)
+        statuses = [st1]
         t1 = time.perf_counter()
         yaw_report = None
-        if opts.yaw_filter:
+        if opts.yaw_filter and st1["diverged"]:
+            say(f"round {rnd}: yaw filter skipped (the ZMP filter diverged)")
+        elif opts.yaw_filter:
             try:
                 from .yaw_filter import yaw_compensation
             except ImportError:  # pragma: no cover
@@ -450,20 +482,27 @@ def generate(robot, seq: TaskSequence, upper_t: np.ndarray | None = None, upper_
                     # compensated torso (both filters are in the paper's generation loop)
                     j = robot.torso_yaw_q
                     gp.Q0[:, j] = Qy[:, j]
-                    waist2, hist2 = compensate(gp.zmp_ref, gp.compute_zmp, waist, dt, max_iter=opts.zmp_max_iter,
-                                               tol=opts.zmp_tol, boundary=opts.zmp_boundary)
-                    if not np.array_equal(gp.last[0], waist2):
-                        gp.solve(waist2)
-                    _, Q, infos = gp.last
+                    st2: dict = {}
+                    _, Q, infos, hist2 = gp.compensate(waist, st2)
+                    statuses.append(st2)
                     hist = hist + [(h[0] + len(hist), h[1], h[2]) for h in hist2]
         t2 = time.perf_counter()
         faults = checker.check(Q, infos, dt, t)
         t3 = time.perf_counter()
         counts = _count(faults)
+        diverged = next((s for s in statuses if s["diverged"]), None)
+        final_err = float(hist[-1][1])
+        zmp_ok = diverged is None and final_err <= opts.zmp_fail_m  # NaN compares False
         rounds.append({"round": rnd, "zmp_filter": [list(h) for h in hist], "faults": counts,
+                       "zmp_filter_status": statuses, "zmp_error_final_m": final_err,
+                       "zmp_diverged": diverged is not None,
                        "time_filter_s": t1 - t0, "time_yaw_s": t2 - t1, "time_check_s": t3 - t2})
-        say(f"round {rnd}: ZMP error {hist[0][1] * 1000:.1f} -> {hist[-1][1] * 1000:.2f} mm in {len(hist) - 1} iterations; "
-            f"faults {sum(counts.values())} {counts}")
+        say(f"round {rnd}: ZMP error {hist[0][1] * 1000:.1f} -> {final_err * 1000:.2f} mm in {len(hist) - 1} iterations"
+            + (f" (DIVERGED: {diverged['reason']}; stopped)" if diverged else "")
+            + f"; faults {sum(counts.values())} {counts}")
+        rank = (not zmp_ok, sum(counts.values()) if zmp_ok else 0, final_err if math.isfinite(final_err) else math.inf)
+        if best is None or rank < best[0]:
+            best = (rank, rnd, Q.copy(), gp.traj.contact, gp.zmp_ref)
         if first_faults is None:
             first_faults = counts
         if not opts.refine or not faults:
@@ -486,8 +525,24 @@ def generate(robot, seq: TaskSequence, upper_t: np.ndarray | None = None, upper_
             break
         cur = nxt
     feet_moved = _feet_moved(robot, Q, gp)
+    last = rounds[-1]
+    failure = None
+    err = last["zmp_error_final_m"]
+    if last["zmp_diverged"]:
+        failure = (f"ZMP filter diverged in round {rnd} (error {err:.3g} m "
+                   f"{'>' if not err <= opts.zmp_fail_m else '<='} {opts.zmp_fail_m:g} m)")
+    elif not err <= opts.zmp_fail_m:
+        failure = (f"ZMP filter did not converge in round {rnd} (error {err:.3g} m > "
+                   f"{opts.zmp_fail_m:g} m after {len(hist) - 1} iterations)")
+    best_round = best[1]
+    if failure is not None:
+        say(f"baseline failed: {failure}; best round {best_round} "
+            f"(ZMP error {rounds[best_round]['zmp_error_final_m'] * 1000:.1f} mm)")
     report = {
         "method": "baseline",
+        "success": failure is None,
+        "failure": failure,
+        "best_round": best_round,
         "rounds": rounds,
         "faults_before": first_faults,
         "faults_after": counts,
@@ -500,12 +555,36 @@ def generate(robot, seq: TaskSequence, upper_t: np.ndarray | None = None, upper_
         "dt_s": dt,
         "contact": robot.contact.as_dict(),
     }
-    motion = Motion(
-        t=t, q=Q, joint_names=list(robot.actuated_joints), robot=robot.name, contact=gp.traj.contact,
-        zmp_ref=gp.zmp_ref, urdf=robot.urdf, sole_frames=list(robot.sole_frames), sole_offsets=robot.sole_offsets,
-        sole_size=robot.sole_size, method="baseline", stats=report, robot_spec=robot_spec(robot),
-    )
-    return GenerationResult(motion, cur, report)
+    def make(Q_, contact, zmp_ref):
+        return Motion(
+            t=t, q=Q_, joint_names=list(robot.actuated_joints), robot=robot.name, contact=contact,
+            zmp_ref=zmp_ref, urdf=robot.urdf, sole_frames=list(robot.sole_frames), sole_offsets=robot.sole_offsets,
+            sole_size=robot.sole_size, method="baseline", stats=report, robot_spec=robot_spec(robot),
+        )
+
+    motion = make(Q, gp.traj.contact, gp.zmp_ref)
+    best_motion = motion if best_round == rnd else make(*best[2:])
+    return GenerationResult(motion, cur, report, failure is None, failure, best_motion, best_round)
+
+
+def baseline_failure(report: dict, metrics: dict, opts: BaselineOptions) -> str | None:
+    """Why a generated baseline Motion must not be written as a success, or None.
+
+    ``report`` is :func:`generate`'s (its ``failure``: the ZMP filter diverged or did not get
+    below ``opts.zmp_fail_m`` in the final round); ``metrics`` the evaluator's
+    (:func:`ocp_dance.evaluate.evaluate`): the ZMP leaves the support polygon by more than
+    ``opts.zmp_margin_tol_m`` [m], or is undefined (no positive vertical contact force) at a
+    sample with a foot in contact.
+    """
+    if report.get("failure"):
+        return report["failure"]
+    m = metrics.get("zmp_margin_min_m")
+    if m is not None and m < -opts.zmp_margin_tol_m:
+        return (f"ZMP {-m:.3g} m outside the support polygon at t = {metrics.get('zmp_margin_min_t_s', float('nan')):.3f} s "
+                f"(tolerance {opts.zmp_margin_tol_m:g} m)")
+    if metrics.get("zmp_undefined_in_contact"):
+        return f"ZMP undefined (no positive vertical contact force) at {metrics['zmp_undefined_in_contact']} samples in contact"
+    return None
 
 
 def _count(faults: list[Fault]) -> dict[str, int]:
