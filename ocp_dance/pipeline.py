@@ -134,6 +134,13 @@ def prepare(problem: Problem, progress=None) -> Prepared:
 
         contact = ContactModel.from_table(problem.tables["contact"], problem.path, "contact", base=robot.contact)
         robot = dataclasses.replace(robot, contact=contact, _standing={}, _data=None)
+    if problem.tables.get("sim"):
+        import dataclasses
+
+        from .simparams import SimParams
+
+        robot = dataclasses.replace(robot, sim=SimParams.from_table(problem.tables["sim"], problem.path, "sim",
+                                                                    base=robot.sim))
     timings["robot_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -6,7 +6,8 @@ that store none), ``units``, ``markers`` (preset), ``skeleton`` (ASF for AMC), `
 ``end_s`` [s]; tables ``[recognition]`` (thresholds, see :class:`Thresholds`),
 ``[execution]``, ``[contact]`` (overrides of the robot's contact model,
 :class:`~ocp_dance.contact.ContactModel`, checked here), ``[baseline]``, ``[ocp]``, ``[sim]``
-(read by the generators). Unknown keys are an error naming them.
+(overrides of the robot's MuJoCo parameters, :class:`~ocp_dance.simparams.SimParams`, checked
+here). Unknown keys are an error naming them.
 """
 
 from __future__ import annotations
@@ -115,6 +116,13 @@ def load_problem(path: str | Path) -> Problem:
         if not isinstance(t, dict):
             raise ProblemDefinitionError(p, tname, "expected a table")
         prob.tables[tname] = t
+    if prob.tables["sim"]:
+        from .simparams import SimParams
+
+        try:
+            SimParams.from_table(prob.tables["sim"], p, "sim")
+        except InputError as e:
+            raise ProblemDefinitionError(p, e.field, e.expected) from None
     if prob.tables["contact"]:
         from .contact import ContactModel
 

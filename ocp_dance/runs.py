@@ -239,13 +239,29 @@ def run_ocp(prob, out: str | Path, prep=None, progress: Callable[[str], None] | 
             guess = generate(prep.robot, prep.tasks, prep.upper_t, prep.upper_q,
                              options_from_table(prob.tables.get("baseline", {}), prob.path)).motion
             t_guess = time.perf_counter() - t0
+    def solve_with(emphasis=()):
+        return solve_dance(prep.robot, prep.tasks, upper=(prep.upper_t, prep.upper_q), dt_ocp=opts.dt_ocp,
+                           window_s=opts.window_s, overlap_s=opts.overlap_s, progress=say, codegen=opts.codegen,
+                           guess=guess, weights=opts.weights, margins=opts.margins, landing=opts.landing,
+                           solver_options={"ipopt": {"max_iter": opts.max_iter}}, emphasis=emphasis)
+
     t0 = time.perf_counter()
-    res = solve_dance(prep.robot, prep.tasks, upper=(prep.upper_t, prep.upper_q), dt_ocp=opts.dt_ocp,
-                      window_s=opts.window_s, overlap_s=opts.overlap_s, progress=say, codegen=opts.codegen,
-                      guess=guess, weights=opts.weights, margins=opts.margins, landing=opts.landing,
-                      solver_options={"ipopt": {"max_iter": opts.max_iter}})
+    res = solve_with()
     t_ocp = time.perf_counter() - t0
     say(res.summary())
+    execution_log, t_exec = [], 0.0
+    if res.success and opts.execution_check:
+        from .refine import refine_by_execution
+
+        def resolve(emphasis):
+            r2 = solve_with(emphasis)
+            say(r2.summary())
+            return r2, (to_motion(r2) if r2.success else None)
+
+        t0 = time.perf_counter()
+        res, motion, execution_log = refine_by_execution(res, to_motion(res), prep.robot, resolve,
+                                                         rounds=opts.execution_rounds, progress=say)
+        t_exec = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
     report = {
         "method": "ocp", "problem": str(prob.path), "robot": prep.robot.name, "scale": prep.scale,
@@ -254,13 +270,16 @@ def run_ocp(prob, out: str | Path, prep=None, progress: Callable[[str], None] | 
         "violations": res.violations, "violated": res.violated, "cost_terms": res.cost_terms,
         "options": {"dt_ocp": opts.dt_ocp, "window_s": opts.window_s, "overlap_s": opts.overlap_s,
                     "landing": opts.landing, "codegen": opts.codegen, "max_iter": opts.max_iter,
-                    "warm_start": opts.warm_start,
+                    "warm_start": opts.warm_start, "execution_check": opts.execution_check,
+                    "execution_rounds": opts.execution_rounds,
                     "weights": vars(opts.weights), "margins": vars(opts.margins)},
+        "execution_check": execution_log,
+        "executes": (any(e.get("ok") and e.get("kept") for e in execution_log) if execution_log else None),
         "timings_s": {**prep.timings, "warm_start_s": t_guess, "build_s": res.build_time, "solve_s": res.solve_time,
-                      "ocp_total_s": t_ocp,
+                      "ocp_total_s": t_ocp, "execution_check_s": t_exec,
                       "per_iteration_s": res.solve_time / max(res.iterations, 1)},
     }
-    timings = {"prepare_s": t_prep, "generation_s": t_guess + t_ocp}
+    timings = {"prepare_s": t_prep, "generation_s": t_guess + t_ocp + t_exec}
     paths: dict[str, Path] = {"report": out / "report.json"}
     if not res.success:
         paths["failed_iterate"] = out / "failed_iterate.npz"
@@ -278,7 +297,11 @@ def run_ocp(prob, out: str | Path, prep=None, progress: Callable[[str], None] | 
                  f"last iterate in {out / 'failed_iterate.npz'}, best in {out / 'best_iterate.npz'}")
         timings["total_s"] = time.perf_counter() - t_all
         return RunResult("ocp", out, EXIT_SOLVER, report, None, None, paths, error, timings)
-    motion = to_motion(res)
+    if not execution_log:
+        motion = to_motion(res)
+    elif not report["executes"]:
+        say("warning: the motion does not execute in MuJoCo within the criteria after "
+            f"{len(execution_log) - 1} re-solve(s) (report.json: execution_check); writing the round that executes best")
     t0 = time.perf_counter()
     ev = evaluate(motion, prep.tasks, prep.robot)
     timings["evaluation_s"] = report["timings_s"]["evaluate_s"] = time.perf_counter() - t0

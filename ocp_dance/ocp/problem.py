@@ -100,6 +100,12 @@ class Margins:
         velocity: [-] fraction of each joint's URDF velocity limit kept free at the knots: the
             interpolant's velocity peaks between them (by 1.2 % over a knot-level bound on the
             hip of a fast mct_dance swing).
+        approach_xy: [m] at the last swing knot before a landing, the sole is within this of its
+            landing position (horizontally), and within ``approach_yaw`` [rad] of its landing
+            yaw: it comes down vertically, as in the paper's horizontal impact reduction (eq. 9).
+            A foot that landed still sliding skidded 3-5 mm and turned 3 deg on touch-down in
+            MuJoCo. ``inf`` removes the rows.
+        approach_yaw: [rad] see ``approach_xy``.
         knee_bend: [-] each knee keeps at least this fraction of its flexion in the robot's
             standing posture (at ``h_w``), or ``theta_s`` if more: straight knees take away the
             servos' and the stabilizer's authority over the waist height and make the leg's
@@ -119,6 +125,8 @@ class Margins:
     yaw_friction: float = 0.85
     velocity: float = 0.03
     knee_bend: float = 0.0
+    approach_xy: float = math.inf
+    approach_yaw: float = math.inf
     torque: float = 0.15
 
 

@@ -95,6 +95,8 @@ GROUPS = {
     "friction_cone": "corner forces in the inscribed friction pyramid: ray weights >= 0 (bounds) [m g]",
     "yaw_friction": "per loaded foot |yaw moment about the sole centre| <= yaw_friction mu f_z r_eq (>= 0) [m g m]",
     "swing_above_floor": "swing sole corners at z >= 0 [m]",
+    "landing_approach": "at the last swing knot before a landing, the sole within margins.approach_xy [m] and "
+                        "approach_yaw [rad] of its landing pose (horizontal impact reduction, eq. 9)",
     "swing_clearance": "swing sole centre at z >= margins.swing_height x the reference path's height, and >= "
                        "margins.mid_clearance at t1 [m]",
     "self_collision": "leg proxy sphere distances >= margins.collision on the screened (knot, pair) set [m]",
@@ -479,6 +481,21 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     if land_exprs:
         add("landing_pose", ca.vertcat(*land_exprs), 0.0, 0.0)
         add("landing_velocity", ca.vertcat(*landv_exprs), 0.0, 0.0)
+    # the paper's horizontal impact reduction (eq. 9) as rows: at the last swing knot before a
+    # landing the sole is already above its landing spot, at its landing yaw; it comes down
+    # vertically (a foot that lands while it still slides or turns skids on the floor)
+    appr = []
+    if math.isfinite(M.approach_xy) or math.isfinite(M.approach_yaw):
+        for k, st in sorted(P.landing_knots.items()):
+            i = FEET.index(st.foot)
+            kb = k - 1
+            if kb < 0 or contact[kb, i] or (kb == 0 and P.initial is not None):
+                continue
+            e = out(f"sole_err_{'lr'[i]}")[:, kb]
+            appr.append(ca.vertcat(e[0], e[1], e[5]))
+    if appr:
+        tol = np.tile([M.approach_xy, M.approach_xy, M.approach_yaw], len(appr))
+        add("landing_approach", ca.vertcat(*appr), -tol, tol)
     add("yaw_friction", ca.vertcat(*[ca.vec(cols(out(f"yaw_{tag}"), [k for k in range(K) if fcontact[k, i]]))
                                      for i, tag in enumerate("lr")]), 0.0, np.inf)
     add("joint_torque_limits", out("tau"), -1.0, 1.0)

@@ -23,6 +23,7 @@ import pinocchio as pin
 
 from ..contact import ContactModel
 from ..errors import FrameNotFound, InputError, RobotNotFound
+from ..simparams import SimParams
 from ..resources import erd_path, erd_robots_dir
 from .stance import StanceError, StanceSolver, StanceSpec, joint_axis, knee_straight_angle
 
@@ -169,6 +170,7 @@ class Robot:
         sole_offsets: (2, 3) [m] sole centre in each sole frame.
         sole_size: (2,) [m] sole rectangle [length (x), width (y)] (``contact.sole_size``).
         contact: the floor-sole :class:`~ocp_dance.contact.ContactModel` (``[contact]``).
+        sim: how MuJoCo executes it (:class:`~ocp_dance.simparams.SimParams`, ``[sim]``).
         leg_joints: {side: 6 joint names}; leg_q (2, 6), leg_v (2, 6) indices.
         knee_joints / ankle_joints: (left, right) names; knee_q, knee_v, ankle_q, ankle_v (2,).
         torso_yaw_joint: name; torso_yaw_q, torso_yaw_v indices.
@@ -229,6 +231,7 @@ class Robot:
     leg_length: float
     foot_y: float
     feet_x: float | None
+    sim: SimParams = field(default_factory=SimParams)
     #: the robot TOML's text as loaded (what a Motion carries, :func:`robot_spec`)
     toml_text: str = field(default="", repr=False)
     _geometry: pin.GeometryModel | None = field(default=None, repr=False)
@@ -389,7 +392,7 @@ def robot_spec(robot: Robot) -> dict[str, Any]:
     registry name, the robot TOML's path and text, and the parameters a problem may have
     overridden (``execution``, with theta_s in radians, and the ``contact`` model)."""
     return {"name": robot.name, "config_path": str(robot.config_path), "toml": robot.toml_text,
-            "execution": dict(vars(robot.execution)), "contact": robot.contact.as_dict()}
+            "execution": dict(vars(robot.execution)), "contact": robot.contact.as_dict(), "sim": dict(vars(robot.sim))}
 
 
 def robot_from_spec(spec: Mapping[str, Any], source: object = "motion") -> Robot:
@@ -422,13 +425,14 @@ def robot_from_spec(spec: Mapping[str, Any], source: object = "motion") -> Robot
     try:
         execution = ExecutionParams(**{f.name: float(spec["execution"][f.name]) for f in fields(ExecutionParams)})
         contact = ContactModel.from_dict(spec["contact"], source, "robot_json.contact")
+        sim = SimParams.from_table(spec.get("sim", {}), source, "robot_json.sim")
     except (KeyError, TypeError, ValueError) as e:
         raise RobotConfigError(source, "robot_json", f"expected execution parameters and a contact model ({e})") from None
     except InputError as e:
         raise RobotConfigError(source, e.field, e.expected) from None
-    if execution == robot.execution and contact == robot.contact:
+    if execution == robot.execution and contact == robot.contact and sim == robot.sim:
         return robot
-    return dataclasses.replace(robot, execution=execution, contact=contact, _standing={}, _data=None)
+    return dataclasses.replace(robot, execution=execution, contact=contact, sim=sim, _standing={}, _data=None)
 
 
 def load_motion_robot(motion) -> Robot:
@@ -499,7 +503,7 @@ def _vector(v: Any, source: object, key: str, n: int) -> np.ndarray:
 # Building a Robot from its TOML
 # --------------------------------------------------------------------------------------------
 
-TOP_KEYS = {"name", "urdf", "srdf", "feet", "joints", "standing", "execution", "upper_body_map", "contact"}
+TOP_KEYS = {"name", "urdf", "srdf", "feet", "joints", "standing", "execution", "upper_body_map", "contact", "sim"}
 
 
 def _build(path: Path, text: str | None = None) -> Robot:
@@ -558,6 +562,7 @@ def _build(path: Path, text: str | None = None) -> Robot:
     try:
         contact = ContactModel.from_table(_table(raw.get("contact", {}), src, "contact"), src, "contact",
                                           base=ContactModel(sole_size=tuple(sole_size)))
+        sim = SimParams.from_table(_table(raw.get("sim", {}), src, "sim"), src, "sim")
     except InputError as e:
         raise RobotConfigError(src, e.field, e.expected) from None
 
@@ -720,7 +725,7 @@ def _build(path: Path, text: str | None = None) -> Robot:
         raise RobotConfigError(src, "execution.h_w", f"{execution.h_w} m must be below the extended-leg waist height {z_ext:.4f} m")
 
     return Robot(
-        name=name, config_path=path, toml_text=text, urdf=urdf, urdf_path=urdf_path, srdf_path=srdf_path, model=model,
+        name=name, config_path=path, toml_text=text, sim=sim, urdf=urdf, urdf_path=urdf_path, srdf_path=srdf_path, model=model,
         sole_frames=(sole_frames[0], sole_frames[1]), sole_frame_ids=(sole_ids[0], sole_ids[1]),
         sole_offsets=offsets_arr, contact=contact,
         leg_joints=legs, leg_q=leg_q, leg_v=leg_v,

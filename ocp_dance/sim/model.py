@@ -12,7 +12,8 @@ joint's body, as Pinocchio does) are taken from ``robot.model``, not re-parsed:
   its bottom face on the sole plane: the soles are the only geometries that collide, and only
   with the floor;
 * one position servo per actuated joint (``kp``, ``kd`` per joint: default proportional to the
-  mass the joint carries), its force limited to the URDF effort limit;
+  mass the joint carries, ``robot.sim`` (:class:`~ocp_dance.simparams.SimParams`)), its force
+  limited to the URDF effort limit;
 * the floor is the robot's contact model (``robot.contact``,
   :class:`~ocp_dance.contact.ContactModel`), the one the Motion was planned on: sliding
   friction ``mu``, torsional friction ``mu r_yaw`` [m] (MuJoCo's torsional moment per newton
@@ -135,16 +136,17 @@ def floor_and_sole_geoms(spec, worldbody, soles, contact) -> tuple[object, list[
     return floor, out
 
 
-def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
+def build_model(robot, timestep: float | None = None, kp: np.ndarray | None = None,
                 kd: np.ndarray | None = None, contact=None) -> SimModel:
     """Build and compile the MuJoCo model of ``robot`` (see the module docstring).
 
     Args:
         robot: registry robot.
-        timestep: [s] simulation step.
-        kp, kd: (n,) servo gains per actuated joint; default ``kp = 60 g m_sub`` [N m/rad]
-            (m_sub: the mass of the joint's subtree plus, for leg joints, the whole robot's,
-            which they carry), ``kd = 2 sqrt(kp * 0.1)`` (critically damped on 0.1 kg m^2).
+        timestep: [s] simulation step (default ``robot.sim.timestep_s``).
+        kp, kd: (n,) servo gains per actuated joint; default ``robot.sim.servo_gains(m)``:
+            ``kp = servo_kp_per_kg * m`` [N m/rad] (m: the mass of the joint's subtree plus, for
+            leg joints, the whole robot's, which they carry), ``kd = 2 sqrt(kp *
+            servo_kd_inertia)`` (critically damped on that inertia).
         contact: the floor's :class:`~ocp_dance.contact.ContactModel` (default
             ``robot.contact``; another one only on purpose, e.g. a slipperier floor).
 
@@ -156,9 +158,10 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
     pm = robot.model
     spec = mujoco.MjSpec()
     spec.compiler.degree = False  # joint ranges in radians (MJCF's default is degrees)
-    spec.option.timestep = float(timestep)
+    params = robot.sim
+    spec.option.timestep = float(params.timestep_s if timestep is None else timestep)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.noslip_iterations = NOSLIP_ITERATIONS
+    spec.option.noslip_iterations = int(params.noslip_iterations)
     cm = robot.contact if contact is None else contact
 
     bodies = {0: spec.worldbody}
@@ -191,7 +194,7 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
                            range=[lo, hi], limited=mujoco.mjtLimited.mjLIMITED_TRUE, armature=0.01, damping=0.1)
             names.append(pm.names[j])
             carried = subtree[j] + (total if pm.names[j] in legs else 0.0)
-            gains.append(60.0 * 9.81 * max(carried, 0.5) * 0.1)
+            gains.append(params.servo_gains(carried))
         bodies[j] = body
 
     # the floor, and per sole its box (pose) and point contacts on the sole plane
@@ -206,8 +209,8 @@ def build_model(robot, timestep: float = TIMESTEP, kp: np.ndarray | None = None,
     # actuated joints in the robot's (Motion's) order
     order = list(robot.actuated_joints)
     by_name = dict(zip(names, gains))
-    kp_v = np.array([by_name[n] for n in order]) if kp is None else np.asarray(kp, float)
-    kd_v = 2.0 * np.sqrt(kp_v * 0.1) if kd is None else np.asarray(kd, float)
+    kp_v = np.array([by_name[n][0] for n in order]) if kp is None else np.asarray(kp, float)
+    kd_v = np.array([by_name[n][1] for n in order]) if kd is None else np.asarray(kd, float)
     effort = np.array([float(pm.effortLimit[pm.joints[pm.getJointId(n)].idx_v]) for n in order])
     for n, p_, d_, e in zip(order, kp_v, kd_v, effort):
         a = spec.add_actuator(name=n, target=n, trntype=mujoco.mjtTrn.mjTRN_JOINT)

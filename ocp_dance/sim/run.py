@@ -40,10 +40,8 @@ from .model import SimModel, build_model, qpos_from_pinocchio
 
 __all__ = ["SimReport", "simulate"]
 
-#: the base is fallen below this fraction of its planned height.
-FALL_HEIGHT = 0.6
-#: a sole carries load (has touched down) when its floor force exceeds this fraction of the weight.
-LOAD_FRACTION = 0.05
+# The fall rule (``fall_height``), the touch-down load (``load_fraction``) and the stabilizer's
+# gains below are ``robot.sim`` (:class:`~ocp_dance.simparams.SimParams`, the ``[sim]`` table).
 
 # The stabilizer (``simulate(..., stabilizer=True)``), like HRP-2's in the paper (§6.5): "the
 # stabilizer slightly modifies the horizontal waist position in order to correct errors between a
@@ -51,22 +49,15 @@ LOAD_FRACTION = 0.05
 # driven by the measured ZMP error and held by the centre-of-mass error (Kajita et al., IROS 2010,
 # "Biped walking stabilization based on linear inverted pendulum tracking"):
 #
-#     de/dt = STAB_K_ZMP (p - p_ref) - STAB_K_COM (c - c_ref),   |e| <= STAB_MAX_M,
+#     de/dt = k_zmp (p - p_ref) - k_com (c - c_ref),   |e| <= max_m,
 #
-# p the ZMP measured from the floor forces (low-passed, STAB_FILTER_S), c the measured centre of
+# p the ZMP measured from the floor forces (low-passed, filter_s), c the measured centre of
 # mass, refs from the Motion; e is realised by the legs with the soles held
 # (:func:`_waist_shift_maps`). On the linear inverted pendulum (w^2 = g / z_c) the error dynamics
-# have the characteristic polynomial s^2 + (w^2 / K_ZMP) s + w^2 (K_COM / K_ZMP - 1): stable for
-# K_COM > K_ZMP > 0. A ZMP-only law (de/dt = -K (p - p_ref), which looks natural) is unstable: the
+# have the characteristic polynomial s^2 + (w^2 / k_zmp) s + w^2 (k_com / k_zmp - 1): stable for
+# k_com > k_zmp > 0 (``SimParams.stabilizer_*``, checked when the table is parsed). A ZMP-only
+# law (de/dt = -K (p - p_ref), which looks natural) is unstable: the
 # ZMP answers the waist's acceleration before its position (tried: the standing robot fell in 2 s).
-#: [1/s] waist velocity per metre of ZMP error.
-STAB_K_ZMP = 4.0
-#: [1/s] waist velocity per metre of centre-of-mass error (> STAB_K_ZMP).
-STAB_K_COM = 5.5
-#: [m] largest waist offset.
-STAB_MAX_M = 0.03
-#: [s] time constant of the first-order low-pass on the measured ZMP error.
-STAB_FILTER_S = 0.02
 
 
 @dataclass
@@ -88,7 +79,7 @@ class SimReport:
     real_time_factor: float
     landings: list = field(default_factory=list)
     #: per foot and planned contact interval: foot, t0_s (planned start), loaded_t_s (the first
-    #: step with the sole carrying LOAD_FRACTION of the weight; None if never), t1_s, landing
+    #: step with the sole carrying ``robot.sim.load_fraction`` of the weight; None if never), t1_s, landing
     #: (the interval follows a swing), slip_m, spin_rad (the worst, from the loaded pose).
     contacts: list = field(default_factory=list)
     #: per actuated joint that ever saturated: the fraction of steps at its force limit.
@@ -153,12 +144,12 @@ def _root_body(m) -> int:
     return int(m.jnt_bodyid[free[0]])
 
 
-def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FALL_HEIGHT,
+def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | None = None,
              series_dt: float = 0.01, feedforward: bool = True, stabilizer: bool = False,
              delay_s: float = 0.0, pushes=()) -> SimReport:
     """Execute ``motion`` (a :class:`~ocp_dance.motion.Motion` of ``robot``): open loop, or with
     ``stabilizer`` the paper's horizontal waist correction from the measured ZMP error (§6.5;
-    see :data:`STAB_K_ZMP`).
+    the gains in ``robot.sim``). ``fall_height``: default ``robot.sim.fall_height``.
 
     The floor is ``robot``'s contact model, which must be the one the Motion was planned with
     (``motion.plan_contact``); a ``sim`` built with another floor (``build_model(contact=...)``)
@@ -248,7 +239,9 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
     sat_j = np.zeros(len(sim.joint_names))
     contacts = []
     cur = [None, None]  # the open contact-interval record per foot
-    load = LOAD_FRACTION * float(np.sum(m.body_mass)) * 9.81
+    P = robot.sim
+    fall_height = P.fall_height if fall_height is None else float(fall_height)
+    load = P.load_fraction * float(np.sum(m.body_mass)) * 9.81
     force6 = np.zeros(6)
     every = max(1, int(round(series_dt / dt)))
     ser = {"t": [], "zmp": [], "zmp_ref": [], "base": [], "sole": []}
@@ -306,12 +299,12 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float = FA
         if fz > 1e-6 and np.all(np.isfinite(zref)):
             zerr.append(float(np.linalg.norm(mom / fz - zref)))
             if shift_maps is not None and fz > load:
-                err_f += (dt / STAB_FILTER_S) * (mom / fz - zref - err_f)
+                err_f += (dt / P.stabilizer_filter_s) * (mom / fz - zref - err_f)
         if shift_maps is not None:
-            e_waist += dt * (STAB_K_ZMP * err_f - STAB_K_COM * (d.subtree_com[0][:2] - com_ref[kn]))
+            e_waist += dt * (P.stabilizer_k_zmp * err_f - P.stabilizer_k_com * (d.subtree_com[0][:2] - com_ref[kn]))
             nrm = float(np.linalg.norm(e_waist))
-            if nrm > STAB_MAX_M:
-                e_waist *= STAB_MAX_M / nrm
+            if nrm > P.stabilizer_max_m:
+                e_waist *= P.stabilizer_max_m / nrm
         if s % every == 0:
             ser["t"].append(t + dt)
             ser["zmp"].append(mom / fz if fz > 1e-6 else np.full(2, np.nan))

@@ -1,4 +1,5 @@
-"""The problem file's ``[sim]`` table: how MuJoCo executes a Motion (:class:`SimParams`).
+"""The ``[sim]`` table (robot TOML, overridable per problem): how MuJoCo executes a Motion
+(:class:`SimParams`, ``robot.sim``; read by :mod:`ocp_dance.sim`).
 
 ::
 
@@ -27,7 +28,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from ..errors import InputError
+from .errors import InputError
 
 __all__ = ["SimParams"]
 
@@ -58,8 +59,9 @@ class SimParams:
               "stabilizer_k_com": (0.0, math.inf), "stabilizer_max_m": (0.0, 1.0), "stabilizer_filter_s": (0.0, 10.0)}
 
     @classmethod
-    def from_table(cls, table: Mapping[str, Any] | None, source: object, where: str = "sim") -> "SimParams":
-        """Parse a ``[sim]`` table.
+    def from_table(cls, table: Mapping[str, Any] | None, source: object, where: str = "sim",
+                   base: "SimParams | None" = None) -> "SimParams":
+        """Parse a ``[sim]`` table; with ``base``, its keys override it.
 
         Raises:
             InputError: unknown key, wrong type or out of range (one line naming ``sim.KEY``).
@@ -69,7 +71,7 @@ class SimParams:
         for k in table:
             if k not in names:
                 raise InputError(source, f"{where}.{k}", f"unknown key; expected one of: {', '.join(sorted(names))}")
-        kw: dict[str, Any] = {}
+        kw: dict[str, Any] = dict(vars(base)) if base is not None else {}
         for k, v in table.items():
             if k == "noslip_iterations":
                 if isinstance(v, bool) or not isinstance(v, int) or v < 0:
