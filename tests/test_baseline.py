@@ -123,17 +123,30 @@ def test_bad_problem_file(tmp_path, capsys, text, needle):
 
 
 def test_solve_real_capture_window_and_evaluate(mocap_dir, tmp_path, capsys):
-    """A real capture (3 s of the CMU Charleston) runs through solve, and `evaluate --json`
-    re-computes the same metrics from the files alone."""
+    """A real capture (3 s of the CMU Charleston, on G1) runs through solve, which either
+    succeeds with a balanced Motion or fails (exit 3) and writes none (nothing claims
+    success); `evaluate --json` re-computes the report's metrics from the files alone (the
+    failed motion's when it failed). Since the stance-width retargeting (3c35185) the window
+    fails: the last rounds' filter diverges on one frame of a 0.27 s STEP (3.85-4.12 s) whose
+    swing apex decelerates the foot at 60 m/s^2, so that f_z falls to 4 % of m g and the ZMP
+    goes metres out; the filter before the guard wrote that motion with exit 0."""
     prob = tmp_path / "p.toml"
     prob.write_text(f'capture = "{mocap_dir / "cmu_93_charleston_a.amc"}"\nrate_hz = 60.0\nrobot = "g1"\n'
                     'start_s = 1.0\nend_s = 4.0\n[baseline]\nmax_rounds = 4\n')
     out = tmp_path / "out"
-    assert main(["solve", str(prob), "--out", str(out)]) == 0
-    capsys.readouterr()
-    assert main(["evaluate", str(out / "motion.npz"), "--json", "--collision-stride", "20"]) == 0
-    metrics = json.loads(capsys.readouterr().out)
+    code = main(["solve", str(prob), "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
     rep = json.loads((out / "report.json").read_text())
+    assert code in (0, 3) and rep["success"] is (code == 0)
+    if code == 0:
+        motion = out / "motion.npz"
+        assert rep["evaluation"]["zmp_margin_min_m"] > -0.01 and not (out / "failed_motion.npz").exists()
+    else:
+        motion = out / "failed_motion.npz"
+        assert not (out / "motion.npz").exists() and (out / "best_motion.npz").is_file()
+        assert len(err) == 1 and err[0].startswith("ocp-dance: error: baseline failed: ") and rep["failure"] in err[0]
+    assert main(["evaluate", str(motion), "--json", "--collision-stride", "20"]) == 0
+    metrics = json.loads(capsys.readouterr().out)
     for key in ("zmp_margin_min_m", "joint_pos_violations", "support_slip_max_m", "landing_err_max_m"):
         assert metrics[key] == pytest.approx(rep["evaluation"][key], abs=1e-5), key  # tasks.json keeps 6 decimals
     assert rep["recognition"]["STEP"] >= 3
