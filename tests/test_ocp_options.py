@@ -6,6 +6,7 @@ import pytest
 
 from ocp_dance.errors import ProblemDefinitionError
 from ocp_dance.ocp.options import ocp_options
+from ocp_dance.ocp.problem import Margins
 
 
 def test_defaults_and_overrides():
@@ -14,7 +15,7 @@ def test_defaults_and_overrides():
     o = ocp_options({"dt_ocp": 0.05, "landing": "fixed", "codegen": False, "weights": {"landing": 10.0},
                      "margins": {"cop": 0.02}, "warm_start": "baseline"}, "p.toml")
     assert o.dt_ocp == 0.05 and o.landing == "fixed" and not o.codegen and o.warm_start == "baseline"
-    assert o.weights.landing == 10.0 and o.margins.cop == 0.02 and o.margins.yaw_friction == 0.85
+    assert o.weights.landing == 10.0 and o.margins.cop == 0.02 and o.margins.yaw_friction == Margins().yaw_friction
 
 
 @pytest.mark.parametrize("table, field", [
@@ -25,6 +26,9 @@ def test_defaults_and_overrides():
     ({"codegen": "yes"}, "ocp.codegen"),
     ({"warm_start": "previous"}, "ocp.warm_start"),
     ({"max_iter": 0}, "ocp.max_iter"),
+    ({"execution_rounds": -1}, "ocp.execution_rounds"),
+    ({"execution_check": 1}, "ocp.execution_check"),
+    ({"margins": {"mu": 0.4}}, "ocp.margins.mu"),
     ({"weights": {"lnding": 1.0}}, "ocp.weights.lnding"),
     ({"margins": {"cop": -0.01}}, "ocp.margins.cop"),
     ({"window_s": 5.0, "overlap_s": 6.0}, "ocp.overlap_s"),

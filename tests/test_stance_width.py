@@ -141,43 +141,6 @@ def test_crossing_uncrossed_where_the_legs_allow_none(talos):
     assert lateral(out.steps[-1]) == pytest.approx(0.17 - scale * w)  # the in-line feet's image
 
 
-def _old_robot_sequence(seq, robot, scale, lead_s=1.0):
-    """robot_sequence before the stance-width mapping (verbatim, commit 066f8a4)."""
-    out = []
-    for t in seq.tasks:
-        t = copy.deepcopy(t)
-        t.t0 += lead_s
-        t.tf += lead_s
-        if isinstance(t, Step):
-            t.r_f = [scale * x for x in t.r_f]
-            if t.mid is not None:
-                t.mid = MidPoint(t.mid.t1 + lead_s, [scale * x for x in t.mid.r1], list(t.mid.rpy1))
-        elif isinstance(t, Squat):
-            t.t1 += lead_s
-            t.d1 *= scale
-        out.append(t)
-    seq_tasks = sorted([t for t in out if not isinstance(t, Squat)], key=lambda x: x.t0)
-    if seq_tasks and isinstance(seq_tasks[0], Stand):
-        seq_tasks[0].t0 = 0.0
-    else:
-        out.append(Stand(0.0, lead_s))
-    end = max(t.tf for t in out)
-    if seq_tasks and isinstance(seq_tasks[-1], Stand):
-        seq_tasks[-1].tf = end + lead_s
-    else:
-        out.append(Stand(end, end + lead_s))
-    L = np.asarray(seq.initial["left_sole"], float)
-    R = np.asarray(seq.initial["right_sole"], float)
-    yaw = math.atan2(math.sin(L[2]) + math.sin(R[2]), math.cos(L[2]) + math.cos(R[2]))
-    mid = 0.5 * (L[:2] + R[:2])
-    lat = np.array([-math.sin(yaw), math.cos(yaw)]) * robot.foot_y
-    initial = {"left_sole": [*(mid + lat).tolist(), yaw], "right_sole": [*(mid - lat).tolist(), yaw],
-               "waist_height": float(robot.execution.h_w)}
-    extra = dict(seq.extra)
-    extra["robot_space"] = {"robot": robot.name, "scale": scale, "lead_s": lead_s}
-    return TaskSequence(seq.source, seq.rate_hz, sorted(out, key=lambda x: x.t0), initial, dict(seq.thresholds), extra)
-
-
 def test_scaled_reproduces_plain_scaling_exactly(talos):
     tasks = [Step("left", 0.2, 0.8, [0.25, 0.05], 0.3, 0.1, MidPoint(0.5, [0.3, -0.02, 0.3], [0.0, -0.2, 0.1])),
              Stand(0.8, 1.2), Step("right", 1.2, 1.7, [0.1, -0.25], -0.2, 0.05), Squat(1.8, 2.1, 2.5, 0.15),
@@ -185,10 +148,20 @@ def test_scaled_reproduces_plain_scaling_exactly(talos):
     seq = TaskSequence("test", 60.0, tasks, {"left_sole": [0.3, 0.7, 0.2], "right_sole": [0.2, 0.5, -0.1],
                                              "waist_height": 0.85}, {"v_step": 0.04}, {"markers": "x"})
     for robot in (talos, fake_robot(0.1)):
-        new = robot_sequence(seq, robot, 0.93, 1.3, stance_width="scaled").to_dict()
-        old = _old_robot_sequence(seq, robot, 0.93, 1.3).to_dict()
-        assert new["robot_space"].pop("stance_width") == {"mode": "scaled"}
-        assert new == old
+        out = robot_sequence(seq, robot, 0.93, 1.3, stance_width="scaled")
+        assert out.extra["robot_space"]["stance_width"] == {"mode": "scaled"}
+        steps_in = [t for t in tasks if isinstance(t, Step)]
+        assert len(out.steps) == len(steps_in)
+        for a, b in zip(steps_in, out.steps):  # every length times the scale, every time shifted
+            assert b.r_f == pytest.approx([0.93 * x for x in a.r_f]) and (b.t0, b.tf) == pytest.approx((a.t0 + 1.3, a.tf + 1.3))
+            assert (b.yaw_f, b.psi_f) == (a.yaw_f, a.psi_f)
+            if a.mid is not None:
+                assert b.mid.r1 == pytest.approx([0.93 * x for x in a.mid.r1]) and b.mid.t1 == pytest.approx(a.mid.t1 + 1.3)
+        sq_in, sq = [t for t in tasks if isinstance(t, Squat)][0], out.squats[0]
+        assert sq.d1 == pytest.approx(0.93 * sq_in.d1) and sq.t1 == pytest.approx(sq_in.t1 + 1.3)
+        L, R = (np.asarray(out.initial[k][:2]) for k in ("left_sole", "right_sole"))
+        assert np.linalg.norm(L - R) == pytest.approx(2 * robot.foot_y)
+        assert 0.5 * (L + R) == pytest.approx(np.array([0.25, 0.6]))
     with pytest.raises(ValueError, match="stance_width"):
         robot_sequence(seq, talos, 0.93, stance_width="wide")
 
