@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from dataclasses import asdict
@@ -290,8 +291,10 @@ def cmd_demo(args) -> int:
     truth = TaskSequence.load(paths["truth"])
     stages.sub(f"wrote {paths['c3d']}, {paths['truth']}")
     # the rest reads the C3D just written, as it would a capture of a real dancer
+    if args.stress_trials < 0:
+        raise OcpDanceError(f"--stress-trials: expected a whole number >= 0, got {args.stress_trials}")
     cmp = run_compare(dataclasses.replace(prob, capture=str(paths["c3d"].resolve())), out, progress=_say,
-                      stages=stages, truth=truth)
+                      stages=stages, truth=truth, stress_trials=args.stress_trials, stress_jobs=min(2, os.cpu_count() or 1))
     stages("recognition against the ground truth")
     rec = cmp.prep.recognition
     tasks = out / "tasks.json"
@@ -332,6 +335,9 @@ def build_parser() -> argparse.ArgumentParser:
                                     "MuJoCo, comparison, figures, viewer")
     p.add_argument("--out", default="results/demo", help="output folder (default results/demo)")
     p.add_argument("--problem", help="problem TOML (default: problems/default.toml if present, else the built-in default)")
+    p.add_argument("--stress-trials", type=int, default=2,
+                   help="trials per condition of the robustness suite on each motion (default 2, a short look: "
+                        "compare's default is 20; 0 skips it)")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("synth", help="generate the synthetic dancer: C3D + ground-truth task JSON")
