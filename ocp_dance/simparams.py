@@ -5,7 +5,7 @@
 
     [sim]
     timestep_s = 0.001          # [s] MuJoCo step
-    servo_kp_per_kg = 58.86     # [N m/rad per kg] servo stiffness per kilogram the joint carries
+    servo_kp_per_kg = 41.2      # [N m/rad per kg] servo stiffness per kilogram the joint carries
     servo_kd_inertia = 0.1      # [kg m^2] kd = 2 sqrt(kp * servo_kd_inertia) (critical on it)
     noslip_iterations = 20      # MuJoCo's no-slip post-processing iterations
     fall_height = 0.6           # [-] fallen: base below this fraction of its planned height
@@ -43,7 +43,7 @@ class SimParams:
     """
 
     timestep_s: float = 0.001
-    servo_kp_per_kg: float = 58.86
+    servo_kp_per_kg: float = 41.2
     servo_kd_inertia: float = 0.1
     noslip_iterations: int = 20
     fall_height: float = 0.6

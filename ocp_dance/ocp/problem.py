@@ -56,7 +56,7 @@ class Weights:
         landing_yaw: [1/rad^2] per STEP: solved landing yaw vs the dancer's.
     """
 
-    waist_height: float = 200.0
+    waist_height: float = 2000.0
     waist_orientation: float = 20.0
     swing_position: float = 200.0
     swing_orientation: float = 20.0
@@ -64,7 +64,7 @@ class Weights:
     acceleration: float = 1e-3
     velocity: float = 1e-2
     force: float = 1e-2
-    cop: float = 50.0
+    cop: float = 500.0
     posture: float = 1e-2
     landing: float = 2e3
     landing_yaw: float = 2e2
@@ -121,12 +121,12 @@ class Margins:
     collision: float = 0.0
     collision_screen: float = 0.03
     mid_clearance: float = 0.02
-    swing_height: float = 0.0
-    yaw_friction: float = 0.85
+    swing_height: float = 0.5
+    yaw_friction: float = 0.6
     velocity: float = 0.03
-    knee_bend: float = 0.0
-    approach_xy: float = math.inf
-    approach_yaw: float = math.inf
+    knee_bend: float = 0.4
+    approach_xy: float = 0.005
+    approach_yaw: float = 0.0175
     torque: float = 0.15
 
 
