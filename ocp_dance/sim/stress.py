@@ -41,7 +41,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, OcpDanceError
 
 __all__ = ["CONDITIONS", "FORMAT", "PERTURBATIONS", "ConditionResult", "StressReport", "StressSettings",
            "draw_trial", "perturbation_rng", "perturbed_sim", "run_stress", "summary_lines"]
@@ -307,6 +307,7 @@ def run_stress(motion, trials: int = 20, seed: int = 0, stabilizer: bool = False
             not of its robot.
     """
     from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
     from ..robots.registry import load_motion_robot
 
@@ -328,7 +329,11 @@ def run_stress(motion, trials: int = 20, seed: int = 0, stabilizer: bool = False
         futures = {ex.submit(_run_trial, task): k for k, task in enumerate(tasks)}
         for fut in as_completed(futures):
             k = futures[fut]
-            results[k] = fut.result()
+            try:
+                results[k] = fut.result()
+            except BrokenProcessPool:
+                raise OcpDanceError(f"stress: a worker process died (killed or crashed) running trial {tasks[k][1]} "
+                                    f"of condition {tasks[k][0]}; no report written") from None
             c = tasks[k][0]
             left[c] -= 1
             if left[c] == 0 and progress:
