@@ -444,7 +444,9 @@ def test_guess_from_a_motion_recovers_its_knot_states(step_result):
     x = guess_from_motion(nlp, m)
     K = r.problem.n_knots
     # knots fall between the 5 ms samples; the 5 ms differences smooth the jerk steps at knots
-    for name, tol in (("dq", 1e-4), ("v", 5e-3), ("a", 0.06 * np.abs(nlp.block(r.x, "a")).max())):
+    # (8 % of the largest acceleration: the landing-approach rows make the swing's last knot
+    # sharper, 7.6 % off there, where 6 % held before them)
+    for name, tol in (("dq", 1e-4), ("v", 5e-3), ("a", 0.08 * np.abs(nlp.block(r.x, "a")).max())):
         got, want = nlp.block(x, name), nlp.block(r.x, name)
         inner = slice(1, K - 1)  # the ends are clamped to the Motion's span
         np.testing.assert_allclose(got[:, inner], want[:, inner], atol=tol, err_msg=name)
