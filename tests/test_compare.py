@@ -19,8 +19,10 @@ from test_figures import assert_picture
 
 # 2 s of capture: one left STEP between two STANDs (5 s of motion with the lead-in and -out);
 # the baseline's refinement rounds and the OCP's knots kept few for the CI budget
+# the solve's own execution check is off: the simulator calls counted here are compare's (the
+# check is tested in test_refine.py and by `solve --method ocp` in test_cli.py)
 SHORT = ('capture = "synthetic"\nseed = 1\nrobot = "talos"\nend_s = 2.0\n'
-         '[baseline]\nmax_rounds = 3\n[ocp]\ndt_ocp = 0.05\n')
+         '[baseline]\nmax_rounds = 3\n[ocp]\ndt_ocp = 0.05\nexecution_check = false\n')
 METHODS = ("baseline", "ocp")
 FACTOR = {"mm": 1e3, "deg": 180 / math.pi, "s": 1.0, "": 1.0, "count": 1.0}
 #: trials per condition of the robustness suite (few: the section is exercised, not measured)
