@@ -44,6 +44,11 @@ def test_kinematics_and_inertia_match_pinocchio(robot_sim):
             bottom = d.geom_xpos[g] - d.geom_xmat[g].reshape(3, 3)[:, 2] * SOLE_THICKNESS / 2
             np.testing.assert_allclose(bottom, centre, atol=1e-9)
             np.testing.assert_allclose(2 * m.geom_size[g][:2], robot.sole_size, atol=1e-12)
+            # the point contacts: their lowest points are the contact model's grid on the sole plane
+            pts = sorted(gid for gid, side in sim.sole_side.items() if side == i)
+            grid = np.array([centre + M.rotation @ [x, y, 0.0] for x, y in robot.contact.sole_points()])
+            low = np.array([d.geom_xpos[p] - M.rotation[:, 2] * m.geom_size[p][0] for p in pts])
+            np.testing.assert_allclose(low, grid, atol=1e-9)
     # effort limits from the URDF, one servo per actuated joint
     assert m.nu == len(robot.actuated_joints) and np.all(sim.effort > 0)
     np.testing.assert_allclose(m.actuator_forcerange[:, 1], sim.effort)
@@ -63,7 +68,10 @@ def test_standing_posture_stands_for_5_s(robot_sim):
         mujoco.mj_step(m, d)
         assert d.qpos[2] > z0 - 0.05  # no fall at any step
     pairs = {tuple(sorted((int(c.geom1), int(c.geom2)))) for c in d.contact[:d.ncon]}
-    assert pairs == {tuple(sorted((sim.floor_geom, int(g)))) for g in sim.sole_geoms}  # both soles, nothing else
+    # both soles' point contacts on the floor, nothing else
+    assert all(sim.floor_geom in p for p in pairs)
+    touching = {g for p in pairs for g in p if g != sim.floor_geom}
+    assert touching <= set(sim.sole_side) and {sim.sole_side[g] for g in touching} == {0, 1}
     assert abs(d.qpos[2] - z0) < 0.01
     assert np.linalg.norm(d.qpos[:2] - xy0) < 0.03
     up = d.xmat[1].reshape(3, 3)[:, 2]
