@@ -17,7 +17,7 @@ import pinocchio as pin
 import pytest
 
 from ocp_dance.evaluate import evaluate
-from ocp_dance.ocp.problem import knot_grid, make_problem
+from ocp_dance.ocp.problem import Margins, knot_grid, make_problem
 from ocp_dance.ocp.solve import NoSolutionFound, solve, to_motion
 from ocp_dance.ocp.transcription import GROUPS, c2_displacement, transcribe
 from ocp_dance.ocp.windows import plan_windows, solve_dance
@@ -506,3 +506,52 @@ def test_joint_torque_rows_are_pinocchio_inverse_dynamics_minus_the_corner_force
         ref = tau[rows] / ((1 - P.margins.torque) * eff)
         np.testing.assert_allclose(np.asarray(out["tau"]).ravel(), ref, atol=1e-9 * (1 + np.abs(ref).max()))
         assert np.abs(ref).max() > 0.05  # not a vacuous comparison
+
+
+def test_load_moves_across_the_double_support_not_at_the_lift_off(step_result, talos):
+    """The leaving foot's normal force falls to zero over the double support before its lift-off
+    and the landing foot's rises from zero after its landing (group ``load_ramp``): the solved
+    corner forces, summed per foot, stay under ``load_ramp_max m g`` times the fraction of
+    ``min(load_ramp_s, double support)`` elapsed since the landing / left until the lift-off,
+    the times taken from the tasks (the STEP's t0 and tf), not from the transcription."""
+    r = step_result
+    M = r.problem.margins
+    mg = pin.computeTotalMass(talos.model) * 9.81
+    fz = r.forces[..., 2].sum(axis=2) / mg  # (K, 2) [m g]
+    t = r.t
+    step = r.problem.tasks.steps[0]
+    left, right = 0, 1
+    T = M.load_ramp_s  # both double supports (0-0.6 s, 1.2-2.0 s) are longer than the ramp
+    assert "load_ramp" in r.nlp.g_groups and r.violations["load_ramp"] < 1e-6
+    before = (t < step.t0) & (t > step.t0 - T)
+    after = (t > step.tf) & (t < step.tf + T)
+    assert before.sum() >= 3 and after.sum() >= 3
+    tol = 1e-6
+    assert np.all(fz[before, left] <= M.load_ramp_max * (step.t0 - t[before]) / T + tol)
+    assert np.all(fz[after, left] <= M.load_ramp_max * (t[after] - step.tf) / T + tol)
+    # the weight is on the right foot at the lift-off and moves back over the second support
+    k_lo = int(np.argmin(abs(t - (step.t0 - 0.04))))
+    assert fz[k_lo, left] <= M.load_ramp_max * 0.04 / T + tol and fz[k_lo, right] > 0.7
+
+
+def test_squat_reaches_the_dancers_depth(talos):
+    """A 7 cm SQUAT while standing: the reference waist drops d1 from t0 to t1 (the task model),
+    and the solved root drops the same within ``margins.squat_depth`` (group ``squat_depth``),
+    measured by the shared evaluator on the dense Motion (its ``squat_depth_err_max_m``). The
+    margin is set to 1 mm here: the cost alone leaves this squat 3.6 mm short."""
+    from ocp_dance.tasks.model import Squat
+
+    fy = talos.foot_y
+    d1 = 0.07
+    tasks = TaskSequence("squat", 200, [Stand(0.0, 2.0), Squat(0.5, 1.0, 1.5, d1)],
+                         {"left_sole": [0.0, fy, 0.0], "right_sole": [0.0, -fy, 0.0],
+                          "waist_height": talos.execution.h_w})
+    p = make_problem(talos, tasks, window=(0.0, 2.0), dt_ocp=0.04, margins=Margins(squat_depth=0.001))
+    k0, k1 = (int(np.argmin(abs(p.knots - x))) for x in (0.5, 1.0))
+    assert abs((p.refs.waist_z[k0] - p.refs.waist_z[k1]) - d1) < 1e-3
+    r = solve(p)
+    assert r.success, r.summary()
+    assert "squat_depth" in r.nlp.g_groups
+    m = to_motion(r, dt=0.005)
+    ev = evaluate(m, tasks, talos, collision_stride=20).metrics
+    assert ev["squat_depth_err_max_m"] <= 0.002, ev["squats"]

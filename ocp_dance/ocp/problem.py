@@ -111,6 +111,19 @@ class Margins:
             servos' and the stabilizer's authority over the waist height and make the leg's
             height a singular function of the knee (the Charleston's plan rose 10 cm onto
             knees 0.5 deg from theta_s within 0.5 s, and its execution fell).
+        load_ramp_s: [s] a foot's normal force rises from zero after a landing and falls to
+            zero before a lift-off over this time (or the double support, if shorter), at most
+            ``load_ramp_max`` [m g] times the elapsed fraction: the weight moves across a double
+            support instead of within the knot interval before a lift-off (the default dance's
+            plan held the ZMP under the leaving foot to its last double-support knot; executed,
+            that foot was still loaded when it lifted and the new support, at 0-0.3 m g, skidded
+            10 mm). 0 removes the rows.
+        load_ramp_max: [m g] see ``load_ramp_s`` (1.5: the two ramps of a double support leave
+            1.5 m g for the whole weight).
+        squat_depth: [m] the root drops from each SQUAT's t0 to its t1 by the reference waist's
+            drop (the task model's: the dancer's scaled depth d1) within this: as a cost alone
+            the squat came out 23 mm short on the Charleston (47 of 66 mm). ``inf`` removes the
+            rows.
         torque: [-] fraction of each optimised joint's URDF effort limit kept free at the
             knots (for the servos' corrections: without torque limits the support hip of
             Talos needed up to 1.7 times its 160 N m, and the executed dance saturated it).
@@ -127,6 +140,9 @@ class Margins:
     knee_bend: float = 0.4
     approach_xy: float = 0.005
     approach_yaw: float = 0.0175
+    load_ramp_s: float = 0.2
+    load_ramp_max: float = 1.5
+    squat_depth: float = 0.005
     torque: float = 0.15
 
 

@@ -95,6 +95,10 @@ GROUPS = {
     "friction_cone": "corner forces in the inscribed friction pyramid: ray weights >= 0 (bounds) [m g]",
     "yaw_friction": "per loaded foot |yaw moment about the sole centre| <= yaw_friction mu f_z r_eq (>= 0) [m g m]",
     "swing_above_floor": "swing sole corners at z >= 0 [m]",
+    "load_ramp": "a foot's normal force within load_ramp_max m g times the time since its force-free landing knot / "
+                 "until its force-free lift-off knot over min(load_ramp_s, the double support) [m g]",
+    "squat_depth": "root drop from each SQUAT's t0 to its t1 (nearest knots) within margins.squat_depth of the "
+                   "reference waist's drop there [m]",
     "landing_approach": "at the last swing knot before a landing, the sole within margins.approach_xy [m] and "
                         "approach_yaw [rad] of its landing pose (horizontal impact reduction, eq. 9)",
     "swing_clearance": "swing sole centre at z >= margins.swing_height x the reference path's height, and >= "
@@ -122,7 +126,7 @@ COST_TERMS = ("waist_height", "waist_orientation", "swing_position", "swing_orie
 #: Knot residuals stacked (in this order) into the constraint residual r(z_k) (n_r,).
 _CON_OUTPUTS = ("dyn", "sole_err_l", "sole_err_r", "sole_vel_l", "sole_vel_r", "sole_acc_l", "sole_acc_r",
                 "corner_z_l", "corner_z_r",
-                "sole_z", "yaw_l", "yaw_r", "tau")
+                "sole_z", "root_z", "yaw_l", "yaw_r", "tau")
 #: Knot residuals whose curvature the Lagrangian's Hessian leaves out (the last of _CON_OUTPUTS).
 _NO_CURVATURE = ("tau",)
 
@@ -408,6 +412,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     # ---------------- constraints, built on placeholders of the residuals (affine in them)
     Rs_ = ca.MX.sym("r", n_r, K)
     Gs = ca.MX.sym("gap", n_gap, K - 1)
+    Xs = ca.MX.sym("xs", nz, K)  # placeholder of Z itself, for the rows linear in x
 
     def out(name):
         return Rs_[row0[name]:row0[name] + knot_sizes[name], :]
@@ -496,6 +501,36 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     if appr:
         tol = np.tile([M.approach_xy, M.approach_xy, M.approach_yaw], len(appr))
         add("landing_approach", ca.vertcat(*appr), -tol, tol)
+    # load ramps: a foot's normal force rises from zero after its landing and falls to zero
+    # before its lift-off over a time, not within one knot interval (a plan that keeps the ZMP
+    # under the leaving foot to the last knot of a double support and then moves it across
+    # leaves execution a load step it cannot follow: the leaving foot is still loaded when it
+    # lifts and the new support, barely loaded, skids)
+    f0_ = 3 * nv
+    ramp_rows, ramp_ub = [], []
+    for i in range(2):
+        for k, bound_ in load_ramp_bounds(P, fcontact, i):
+            ramp_rows.append(ca.sum1(Xs[f0_ + 16 * i:f0_ + 16 * i + 16, k]))
+            ramp_ub.append(bound_)
+    if ramp_rows:
+        add("load_ramp", ca.vertcat(*ramp_rows), -np.inf, np.array(ramp_ub))
+    # squat depth: the root drops from a SQUAT's t0 to its t1 by the reference's drop (the task
+    # model's, eq. 5: the dancer's scaled d1), within margins.squat_depth, at the nearest knots
+    # (the waist is at rest there in the reference, so a knot 20 ms off changes the drop by
+    # well under a millimetre)
+    sq_rows = []
+    if math.isfinite(M.squat_depth):
+        tk = P.knots
+        for sqt in P.tasks.squats:
+            if sqt.t0 < tk[0] - 1e-9 or sqt.t1 > tk[-1] + 1e-9:
+                continue
+            k0, k1 = int(np.argmin(abs(tk - sqt.t0))), int(np.argmin(abs(tk - sqt.t1)))
+            if k1 <= k0 or (k0 == 0 and P.initial is not None and k1 == 0):
+                continue
+            drop_ref = float(refs.waist_z[k0] - refs.waist_z[k1])
+            sq_rows.append(out("root_z")[0, k0] - out("root_z")[0, k1] - drop_ref)
+    if sq_rows:
+        add("squat_depth", ca.vertcat(*sq_rows), -M.squat_depth, M.squat_depth)
     add("yaw_friction", ca.vertcat(*[ca.vec(cols(out(f"yaw_{tag}"), [k for k in range(K) if fcontact[k, i]]))
                                      for i, tag in enumerate("lr")]), 0.0, np.inf)
     add("joint_torque_limits", out("tau"), -1.0, 1.0)
@@ -526,11 +561,13 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     S_R = ca.sparsify(ca.evalf(ca.jacobian(g_ph, vr)))
     S_G = ca.sparsify(ca.evalf(ca.jacobian(g_ph, vg)))
     S_C = ca.sparsify(ca.evalf(ca.jacobian(g_ph, vc)))
-    allv = ca.vertcat(vr, vg, vc)
+    vx = ca.vec(Xs)
+    S_X = ca.sparsify(ca.evalf(ca.jacobian(g_ph, vx)))
+    allv = ca.vertcat(vr, vg, vc, vx)
     g_const = np.asarray(ca.Function("g_const", [allv], [g_ph])(ca.DM.zeros(allv.numel())))
     g_const = ca.DM(g_const.reshape(-1))
     R_all = ca.vertcat(*[R[n] for n in _CON_OUTPUTS])
-    g = ca.mtimes(S_R, ca.vec(R_all)) + ca.mtimes(S_G, ca.vec(gaps)) + g_const
+    g = ca.mtimes(S_R, ca.vec(R_all)) + ca.mtimes(S_G, ca.vec(gaps)) + ca.mtimes(S_X, x) + g_const
     PAR_C = ca.DM(PAR[:, kc]) if Kc else None
     ZC = ca.horzcat(*[Z[:, k] for k in kc]) if Kc else None
     E = None  # knot-block selection (nz Kc, n_x) of the collision knots
@@ -567,7 +604,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     n_gr = n_gap * (K - 1)
     J_gap = (ca.horzcat(ca.diagcat(*[b[:, :nz] for b in Ji]), ca.MX(n_gr, nz)) +
              ca.horzcat(ca.MX(n_gr, nz), ca.diagcat(*[b[:, nz:] for b in Ji])))
-    Jg = ca.mtimes(S_R, ca.diagcat(*Jk)) + ca.mtimes(S_G, J_gap)
+    Jg = ca.mtimes(S_R, ca.diagcat(*Jk)) + ca.mtimes(S_G, J_gap) + S_X
     if Kc:
         Jc = ca.horzsplit(_map(fns["J_coll"], Kc)(ZC, PAR_C), nz)
         Jg = Jg + ca.mtimes(S_C, ca.mtimes(ca.diagcat(*Jc), E))
@@ -739,6 +776,58 @@ def _map(f: ca.Function, n: int) -> ca.Function:
     independent; on 2 cores they took half of an iteration's time on one)."""
     nt = min(threads(), n)
     return f.map(n, "thread", nt) if nt > 1 else f.map(n)
+
+
+def load_ramp_bounds(problem: DanceProblem, fcontact: np.ndarray, i: int) -> list[tuple[int, float]]:
+    """[(knot, bound [m g])] of foot ``i``'s load ramps (group ``load_ramp``).
+
+    For each run of knots where the foot carries force (``fcontact``), bounded by force-free
+    knots at ``t_s`` (its landing) and ``t_e`` (its lift-off), the normal force at ``t_k`` is at
+    most ``F min((t_k - t_s) / T_s, (t_e - t_k) / T_e)`` (only where that is below ``F``), with
+    ``F = margins.load_ramp_max`` and each ``T`` the smaller of ``margins.load_ramp_s`` and the
+    double support the ramp lies in (from the landing to the other foot's lift-off, from the
+    other foot's landing to this lift-off): the two feet's ramps then always leave ``F`` for the
+    whole weight in a double support, however short. No ramp at the window's ends (a junction
+    or a rest).
+    """
+    M = problem.margins
+    if not (M.load_ramp_s > 0 and math.isfinite(M.load_ramp_max)):
+        return []
+    t = problem.knots
+    K = len(t)
+    fc = fcontact[:, i]
+    other = fcontact[:, 1 - i]
+    out = []
+    k = 0
+    while k < K:
+        if not fc[k]:
+            k += 1
+            continue
+        ka = k
+        while k < K and fc[k]:
+            k += 1
+        kb = k - 1  # the run ka..kb carries force
+        ts = t[ka - 1] if ka > 0 else None
+        te = t[kb + 1] if kb + 1 < K else None
+        T_s = T_e = M.load_ramp_s
+        if ts is not None:
+            # the other foot's force-free knot after ts: its lift-off ends this double support
+            j = next((m for m in range(ka, K) if not other[m]), None)
+            if j is not None:
+                T_s = min(T_s, t[j] - ts)
+        if te is not None:
+            j = next((m for m in range(kb, -1, -1) if not other[m]), None)
+            if j is not None:
+                T_e = min(T_e, te - t[j])
+        for m in range(ka, kb + 1):
+            r = np.inf
+            if ts is not None and T_s > 0:
+                r = min(r, (t[m] - ts) / T_s)
+            if te is not None and T_e > 0:
+                r = min(r, (te - t[m]) / T_e)
+            if r < 1.0:
+                out.append((m, float(M.load_ramp_max * r)))
+    return out
 
 
 def landing_side(problem: DanceProblem, k: int, side: str) -> set:
@@ -946,6 +1035,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
         "sole_acc_l": sole_acc[0], "sole_acc_r": sole_acc[1],
         "corner_z_l": corner_z[0], "corner_z_r": corner_z[1],
         "sole_z": ca.vertcat(*sole_z),
+        "root_z": q[2],
         "yaw_l": yawf[0], "yaw_r": yawf[1],
         "tau": tau_rows,
         "cost_terms": ct,

@@ -93,7 +93,8 @@ class SimReport:
     contact: dict = field(default_factory=dict)
     #: time series sampled every ``series_dt`` of simulated time: ``t`` (n,), measured ``zmp``
     #: (n, 2; NaN without floor contact), ``zmp_ref`` (n, 2), ``base`` position (n, 3) and the
-    #: soles' planar poses ``sole`` (n, 2, 3: x, y, yaw; left, right).
+    #: soles' planar poses ``sole`` (n, 2, 3: x, y, yaw; left, right), the floor's force on each
+    #: sole ``sole_force`` (n, 2, 3) [N, world axes].
     series: dict = field(default_factory=dict, repr=False)
 
     def as_dict(self, series: bool = False) -> dict:
@@ -244,7 +245,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     load = P.load_fraction * float(np.sum(m.body_mass)) * 9.81
     force6 = np.zeros(6)
     every = max(1, int(round(series_dt / dt)))
-    ser = {"t": [], "zmp": [], "zmp_ref": [], "base": [], "sole": []}
+    ser = {"t": [], "zmp": [], "zmp_ref": [], "base": [], "sole": [], "sole_force": []}
     wall = time.perf_counter()
     for s in range(n + 1):
         t = t_ref[0] + s * dt
@@ -278,7 +279,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         if np.any(at_limit):
             sat += 1
         # contacts: anything but a sole on the floor is a fall; the soles' centre of pressure
-        fz, mom, fz_sole = 0.0, np.zeros(2), np.zeros(2)
+        fz, mom, fz_sole, f_sole = 0.0, np.zeros(2), np.zeros(2), np.zeros((2, 3))
         for c in range(d.ncon):
             con = d.contact[c]
             g1, g2 = int(con.geom1), int(con.geom2)
@@ -293,6 +294,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
             mom += con.pos[:2] * f_world[2]
             if other in sole_set:
                 fz_sole[sole_set[other]] += f_world[2]
+                f_sole[sole_set[other]] += f_world
         if fall_t is None and d.qpos[2] < fall_height * Q[kn][2]:
             fall_t, reason = t + dt, f"base at {d.qpos[2]:.3f} m, below {fall_height:g} of the planned {Q[kn][2]:.3f} m"
         zref = motion.zmp_ref[kn] if motion.zmp_ref is not None else np.full(2, np.nan)
@@ -311,6 +313,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
             ser["zmp_ref"].append(np.asarray(zref, float))
             ser["base"].append(d.qpos[0:3].copy())
             ser["sole"].append([_sole_pose(d, sim, 0), _sole_pose(d, sim, 1)])
+            ser["sole_force"].append(f_sole.copy())
         # slip and spin per contact interval, from the sole's pose when it first carries load
         # (touch-down, which may come after the planned contact start); the landing error there
         for i in range(2):
