@@ -117,6 +117,9 @@ def test_json_keys(suite, tmp_path):
     for c in d["conditions"].values():
         assert c["survival"] == 1.0 and c["failures"] == [] and len(c["runs"]) == TRIALS
         assert all("params" in r for r in c["runs"])
+        # a standing robot under these perturbations keeps its soles within a few millimetres
+        assert all(0.0 <= r["slip_m"] < 0.005 and 0.0 <= r["spin_rad"] < 0.035 for r in c["runs"])
+        assert c["slip_median_m"] == pytest.approx(np.median([r["slip_m"] for r in c["runs"]]))
     from ocp_dance.viz.figures import stress_figure
 
     stress_figure(d, tmp_path / "s.png")

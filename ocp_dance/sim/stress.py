@@ -202,7 +202,7 @@ def _run_trial(task: tuple[str, int, dict]) -> dict[str, Any]:
     rep = run.simulate(motion, robot, sim=sim, stabilizer=_WORKER["stabilizer"], delay_s=params.get("delay_s", 0.0),
                        pushes=pushes)
     return {"completed": bool(rep.completed), "time_s": rep.fall_t_s, "cause": rep.fall_reason,
-            "wall_s": time.perf_counter() - wall}
+            "slip_m": float(rep.slip_max_m), "spin_rad": float(rep.spin_max_rad), "wall_s": time.perf_counter() - wall}
 
 
 @dataclass
@@ -213,6 +213,7 @@ class ConditionResult:
         name: one of :data:`CONDITIONS`.
         runs: per trial ``{"trial", "completed", "time_s" (fall time or None), "cause" (simulate's
             fall reason), "last_push_s" (start of the last push before the fall, or None),
+            "slip_m", "spin_rad" (the worst support slip and spin of the trial, up to the fall),
             "wall_s", "params" (:func:`draw_trial`)}``.
     """
 
@@ -229,9 +230,15 @@ class ConditionResult:
         """``{"trial", "time_s", "cause", "last_push_s"}`` of every trial that fell."""
         return [{k: r[k] for k in ("trial", "time_s", "cause", "last_push_s")} for r in self.runs if not r["completed"]]
 
+    @property
+    def slip_median_m(self) -> float | None:
+        """[m] median over the completed trials of their worst support slip (None: none completed)."""
+        v = [r["slip_m"] for r in self.runs if r["completed"] and r.get("slip_m") is not None]
+        return float(np.median(v)) if v else None
+
     def as_dict(self) -> dict[str, Any]:
         return {"survival": self.survival, "survived": sum(r["completed"] for r in self.runs), "trials": len(self.runs),
-                "failures": self.failures, "runs": [dict(r) for r in self.runs]}
+                "failures": self.failures, "slip_median_m": self.slip_median_m, "runs": [dict(r) for r in self.runs]}
 
 
 @dataclass
@@ -345,8 +352,8 @@ def run_stress(motion, trials: int = 20, seed: int = 0, stabilizer: bool = False
         t_fall = res["time_s"]
         before = [p["t_s"] for p in params.get("pushes", []) if t_fall is not None and p["t_s"] <= t_fall]
         out[c].runs.append({"trial": i, "completed": res["completed"], "time_s": t_fall, "cause": res["cause"],
-                            "last_push_s": max(before) if before else None, "wall_s": res["wall_s"],
-                            "params": params})
+                            "last_push_s": max(before) if before else None, "slip_m": res.get("slip_m"),
+                            "spin_rad": res.get("spin_rad"), "wall_s": res["wall_s"], "params": params})
     return StressReport(motion_path=motion_path, robot=robot.name, duration_s=t1 - t0, trials=trials, seed=seed,
                         stabilizer=stabilizer, settings=settings, contact=robot.contact.as_dict(), conditions=out,
                         wall_s=wall)
@@ -360,7 +367,9 @@ def summary_lines(rep: StressReport, max_failures: int = 3) -> list[str]:
     desc = rep.settings.describe()
     for name, c in rep.conditions.items():
         ok = sum(r["completed"] for r in c.runs)
-        lines.append(f"  {name:<9} {ok:>3}/{len(c.runs)} survived ({100 * c.survival:.0f} %)  [{desc[name]}]")
+        sm = c.slip_median_m
+        slip = f", slip median {1e3 * sm:.1f} mm" if sm is not None else ""
+        lines.append(f"  {name:<9} {ok:>3}/{len(c.runs)} survived ({100 * c.survival:.0f} %{slip})  [{desc[name]}]")
         for f in c.failures[:max_failures]:
             push = f" ({f['time_s'] - f['last_push_s']:.2f} s after a push)" if f["last_push_s"] is not None else ""
             lines.append(f"      trial {f['trial']}: fell at {f['time_s']:.3f} s{push}: {f['cause']}")
