@@ -510,7 +510,8 @@ def test_joint_torque_rows_are_pinocchio_inverse_dynamics_minus_the_corner_force
 
 def test_load_moves_across_the_double_support_not_at_the_lift_off(step_result, talos):
     """The leaving foot's normal force falls to zero over the double support before its lift-off
-    and the landing foot's rises from zero after its landing (group ``load_ramp``): the solved
+    and the landing foot's rises from zero after its landing, and in double support neither foot
+    carries less than ``load_min`` (ramped alike) (group ``load_ramp``): the solved
     corner forces, summed per foot, stay under ``load_ramp_max m g`` times the fraction of
     ``min(load_ramp_s, double support)`` elapsed since the landing / left until the lift-off,
     the times taken from the tasks (the STEP's t0 and tf), not from the transcription."""
@@ -532,6 +533,14 @@ def test_load_moves_across_the_double_support_not_at_the_lift_off(step_result, t
     # the weight is on the right foot at the lift-off and moves back over the second support
     k_lo = int(np.argmin(abs(t - (step.t0 - 0.04))))
     assert fz[k_lo, left] <= M.load_ramp_max * 0.04 / T + tol and fz[k_lo, right] > 0.7
+    # in double support each foot keeps at least load_min m g, ramped the same way
+    ds = (t < step.t0 - 1e-9) | (t > step.tf + 1e-9)
+    r_left = np.ones_like(t)
+    r_left[before] = (step.t0 - t[before]) / T
+    r_left[after] = (t[after] - step.tf) / T
+    assert M.load_min > 0
+    assert np.all(fz[ds, left] >= M.load_min * r_left[ds] - tol)
+    assert np.all(fz[ds, right] >= M.load_min - tol)
 
 
 def test_squat_reaches_the_dancers_depth(talos):

@@ -120,6 +120,11 @@ class Margins:
             10 mm). 0 removes the rows.
         load_ramp_max: [m g] see ``load_ramp_s`` (1.5: the two ramps of a double support leave
             1.5 m g for the whole weight).
+        load_min: [m g] in a double support each foot carries at least this (ramped like
+            ``load_ramp_max`` near its landing and lift-off): a foot left nearly unloaded on the
+            floor skids under the few newtons the other leg's servo pushes on it (G1's plan had
+            held 1-4 % of the weight on its left foot for half a second of a squat; executed, that
+            foot slid 13.7 mm at 0.12 m g). 0 removes the lower bounds.
         squat_depth: [m] the root drops from each SQUAT's t0 to its t1 by the reference waist's
             drop (the task model's: the dancer's scaled depth d1) within this: as a cost alone
             the squat came out 23 mm short on the Charleston (47 of 66 mm). ``inf`` removes the
@@ -142,6 +147,7 @@ class Margins:
     approach_yaw: float = 0.0175
     load_ramp_s: float = 0.2
     load_ramp_max: float = 1.5
+    load_min: float = 0.2
     squat_depth: float = 0.005
     torque: float = 0.15
 

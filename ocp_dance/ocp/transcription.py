@@ -95,8 +95,9 @@ GROUPS = {
     "friction_cone": "corner forces in the inscribed friction pyramid: ray weights >= 0 (bounds) [m g]",
     "yaw_friction": "per loaded foot |yaw moment about the sole centre| <= yaw_friction mu f_z r_eq (>= 0) [m g m]",
     "swing_above_floor": "swing sole corners at z >= 0 [m]",
-    "load_ramp": "a foot's normal force within load_ramp_max m g times the time since its force-free landing knot / "
-                 "until its force-free lift-off knot over min(load_ramp_s, the double support) [m g]",
+    "load_ramp": "a foot's normal force at most load_ramp_max m g, and in double support at least load_min m g, "
+                 "times the fraction of min(load_ramp_s, the double support) elapsed since its force-free landing "
+                 "knot / left until its force-free lift-off knot (capped at 1) [m g]",
     "squat_depth": "root drop from each SQUAT's t0 to its t1 (nearest knots) within margins.squat_depth of the "
                    "reference waist's drop there [m]",
     "landing_approach": "at the last swing knot before a landing, the sole within margins.approach_xy [m] and "
@@ -507,13 +508,14 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     # leaves execution a load step it cannot follow: the leaving foot is still loaded when it
     # lifts and the new support, barely loaded, skids)
     f0_ = 3 * nv
-    ramp_rows, ramp_ub = [], []
+    ramp_rows, ramp_lb, ramp_ub = [], [], []
     for i in range(2):
-        for k, bound_ in load_ramp_bounds(P, fcontact, i):
+        for k, lo_, hi_ in load_ramp_bounds(P, fcontact, i):
             ramp_rows.append(ca.sum1(Xs[f0_ + 16 * i:f0_ + 16 * i + 16, k]))
-            ramp_ub.append(bound_)
+            ramp_lb.append(lo_)
+            ramp_ub.append(hi_)
     if ramp_rows:
-        add("load_ramp", ca.vertcat(*ramp_rows), -np.inf, np.array(ramp_ub))
+        add("load_ramp", ca.vertcat(*ramp_rows), np.array(ramp_lb), np.array(ramp_ub))
     # squat depth: the root drops from a SQUAT's t0 to its t1 by the reference's drop (the task
     # model's, eq. 5: the dancer's scaled d1), within margins.squat_depth, at the nearest knots
     # (the waist is at rest there in the reference, so a knot 20 ms off changes the drop by
@@ -778,25 +780,30 @@ def _map(f: ca.Function, n: int) -> ca.Function:
     return f.map(n, "thread", nt) if nt > 1 else f.map(n)
 
 
-def load_ramp_bounds(problem: DanceProblem, fcontact: np.ndarray, i: int) -> list[tuple[int, float]]:
-    """[(knot, bound [m g])] of foot ``i``'s load ramps (group ``load_ramp``).
+def load_ramp_bounds(problem: DanceProblem, fcontact: np.ndarray, i: int) -> list[tuple[int, float, float]]:
+    """[(knot, lower, upper) [m g]] bounds of foot ``i``'s normal force (group ``load_ramp``).
 
     For each run of knots where the foot carries force (``fcontact``), bounded by force-free
-    knots at ``t_s`` (its landing) and ``t_e`` (its lift-off), the normal force at ``t_k`` is at
-    most ``F min((t_k - t_s) / T_s, (t_e - t_k) / T_e)`` (only where that is below ``F``), with
-    ``F = margins.load_ramp_max`` and each ``T`` the smaller of ``margins.load_ramp_s`` and the
-    double support the ramp lies in (from the landing to the other foot's lift-off, from the
-    other foot's landing to this lift-off): the two feet's ramps then always leave ``F`` for the
-    whole weight in a double support, however short. No ramp at the window's ends (a junction
-    or a rest).
+    knots at ``t_s`` (its landing) and ``t_e`` (its lift-off), let
+    ``r = min((t_k - t_s) / T_s, (t_e - t_k) / T_e, 1)`` with each ``T`` the smaller of
+    ``margins.load_ramp_s`` and the double support the ramp lies in (from the landing to the other
+    foot's lift-off, from the other foot's landing to this lift-off). The force is at most
+    ``load_ramp_max r`` (where ``r < 1``) and, in a double support (both feet carry force), at
+    least ``load_min r``: the weight moves across a double support, and a foot standing on the
+    floor keeps enough load to hold what the other leg pushes on it. The two feet's upper ramps
+    always leave ``load_ramp_max`` for the whole weight, their lower bounds ask at most
+    ``2 load_min`` of it. No ramp at the window's ends (a junction or a rest).
     """
     M = problem.margins
-    if not (M.load_ramp_s > 0 and math.isfinite(M.load_ramp_max)):
+    up_on = M.load_ramp_s > 0 and math.isfinite(M.load_ramp_max)
+    lo_on = M.load_min > 0
+    if not (up_on or lo_on):
         return []
     t = problem.knots
     K = len(t)
     fc = fcontact[:, i]
     other = fcontact[:, 1 - i]
+    T0 = M.load_ramp_s if M.load_ramp_s > 0 else 0.0
     out = []
     k = 0
     while k < K:
@@ -809,7 +816,7 @@ def load_ramp_bounds(problem: DanceProblem, fcontact: np.ndarray, i: int) -> lis
         kb = k - 1  # the run ka..kb carries force
         ts = t[ka - 1] if ka > 0 else None
         te = t[kb + 1] if kb + 1 < K else None
-        T_s = T_e = M.load_ramp_s
+        T_s = T_e = T0
         if ts is not None:
             # the other foot's force-free knot after ts: its lift-off ends this double support
             j = next((m for m in range(ka, K) if not other[m]), None)
@@ -820,13 +827,15 @@ def load_ramp_bounds(problem: DanceProblem, fcontact: np.ndarray, i: int) -> lis
             if j is not None:
                 T_e = min(T_e, te - t[j])
         for m in range(ka, kb + 1):
-            r = np.inf
+            r = 1.0
             if ts is not None and T_s > 0:
                 r = min(r, (t[m] - ts) / T_s)
             if te is not None and T_e > 0:
                 r = min(r, (te - t[m]) / T_e)
-            if r < 1.0:
-                out.append((m, float(M.load_ramp_max * r)))
+            hi = float(M.load_ramp_max * r) if up_on and r < 1.0 else np.inf
+            lo = float(M.load_min * r) if lo_on and other[m] else -np.inf
+            if np.isfinite(hi) or np.isfinite(lo):
+                out.append((m, lo, hi))
     return out
 
 
