@@ -13,7 +13,7 @@
     stabilizer_k_zmp = 4.0      # [1/s] waist velocity per metre of measured ZMP error
     stabilizer_k_com = 5.5      # [1/s] waist velocity per metre of CoM error (> k_zmp)
     stabilizer_max_m = 0.03     # [m] largest waist offset
-    stabilizer_filter_s = 0.02  # [s] low-pass time constant of the measured ZMP error
+    stabilizer_filter_s = 0.05  # [s] low-pass time constant of the measured ZMP error
 
 Every key is optional; unknown keys, wrong types and values out of range are one-line errors
 naming ``sim.KEY``. The stabilizer is the paper's (§6.5) after Kajita et al. (2010): on the
@@ -40,6 +40,13 @@ class SimParams:
     The servo of a joint that carries the mass ``m`` (its subtree, plus the whole robot for a
     leg joint) has ``kp = servo_kp_per_kg * max(m, 0.5 kg)`` [N m/rad] and
     ``kd = 2 sqrt(kp * servo_kd_inertia)`` [N m s/rad].
+
+    ``stabilizer_filter_s`` was 0.02 s: under the robustness suite's 30 ms actuation delay the
+    measured ZMP lags the reference's fast moves across a double support by several centimetres,
+    and the stabilizer answered those transients with the waist (the default dance's OCP motion
+    fell at 27.8-28.0 s with the delay alone); at 0.05 s the centre-of-mass term carries them
+    (combined perturbations, 6 trials: 3 -> 6 survived; the nominal execution 3.2 mm / 1.05 deg ->
+    3.2 mm / 0.83 deg).
     """
 
     timestep_s: float = 0.001
@@ -51,7 +58,7 @@ class SimParams:
     stabilizer_k_zmp: float = 4.0
     stabilizer_k_com: float = 5.5
     stabilizer_max_m: float = 0.03
-    stabilizer_filter_s: float = 0.02
+    stabilizer_filter_s: float = 0.05
 
     #: (low, high) open ranges of the numeric keys
     RANGES = {"timestep_s": (0.0, 0.01), "servo_kp_per_kg": (0.0, math.inf), "servo_kd_inertia": (0.0, math.inf),
