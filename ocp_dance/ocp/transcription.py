@@ -507,11 +507,12 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     # under the leaving foot to the last knot of a double support and then moves it across
     # leaves execution a load step it cannot follow: the leaving foot is still loaded when it
     # lifts and the new support, barely loaded, skids)
-    f0_ = 3 * nv
+    # (a foot's normal force [m g] is the sum of its 16 ray weights: every ray's z is 1)
+    fr0 = x_blocks["f"][0].start
     ramp_rows, ramp_lb, ramp_ub = [], [], []
     for i in range(2):
         for k, lo_, hi_ in load_ramp_bounds(P, fcontact, i):
-            ramp_rows.append(ca.sum1(Xs[f0_ + 16 * i:f0_ + 16 * i + 16, k]))
+            ramp_rows.append(ca.sum1(Xs[fr0 + 16 * i:fr0 + 16 * i + 16, k]))
             ramp_lb.append(lo_)
             ramp_ub.append(hi_)
     if ramp_rows:
@@ -527,7 +528,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
             if sqt.t0 < tk[0] - 1e-9 or sqt.t1 > tk[-1] + 1e-9:
                 continue
             k0, k1 = int(np.argmin(abs(tk - sqt.t0))), int(np.argmin(abs(tk - sqt.t1)))
-            if k1 <= k0 or (k0 == 0 and P.initial is not None and k1 == 0):
+            if k1 <= k0:
                 continue
             drop_ref = float(refs.waist_z[k0] - refs.waist_z[k1])
             sq_rows.append(out("root_z")[0, k0] - out("root_z")[0, k1] - drop_ref)

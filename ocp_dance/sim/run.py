@@ -279,7 +279,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         if np.any(at_limit):
             sat += 1
         # contacts: anything but a sole on the floor is a fall; the soles' centre of pressure
-        fz, mom, fz_sole, f_sole = 0.0, np.zeros(2), np.zeros(2), np.zeros((2, 3))
+        fz, mom, f_sole = 0.0, np.zeros(2), np.zeros((2, 3))
         for c in range(d.ncon):
             con = d.contact[c]
             g1, g2 = int(con.geom1), int(con.geom2)
@@ -293,7 +293,6 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
             fz += f_world[2]
             mom += con.pos[:2] * f_world[2]
             if other in sole_set:
-                fz_sole[sole_set[other]] += f_world[2]
                 f_sole[sole_set[other]] += f_world
         if fall_t is None and d.qpos[2] < fall_height * Q[kn][2]:
             fall_t, reason = t + dt, f"base at {d.qpos[2]:.3f} m, below {fall_height:g} of the planned {Q[kn][2]:.3f} m"
@@ -328,7 +327,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
             cur[i]["t1_s"] = float(t)
             pose = _sole_pose(d, sim, i)
             if start[i] is None:
-                if fz_sole[i] < load:
+                if f_sole[i, 2] < load:
                     continue
                 start[i] = pose
                 cur[i]["loaded_t_s"] = float(t)
