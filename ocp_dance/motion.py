@@ -8,8 +8,11 @@ or absolute); ``sole_frames`` (2,); ``sole_offsets`` (2, 3) [m]; ``sole_size`` (
 ``method`` ("ocp" | "baseline"); ``stats_json`` (solver statistics and timings, JSON);
 optional ``robot_json``: what finds the robot again wherever the Motion was solved (the robot
 TOML's text and path, the problem's execution parameters and the contact model the Motion was
-planned with; :func:`ocp_dance.robots.registry.robot_spec`). Anyone can check a Motion with
-Pinocchio alone.
+planned with; :func:`ocp_dance.robots.registry.robot_spec`); optional ``foot_force`` (N, 2)
+[N]: the plan's normal force on each sole [left, right], where the method plans forces (the
+OCP's solved corner forces, linearly interpolated between its knots; the execution's
+feed-forward distributes a double support's weight as the plan did). Anyone can check a Motion
+with Pinocchio alone.
 """
 
 from __future__ import annotations
@@ -49,6 +52,8 @@ class Motion:
     stats: dict[str, Any] = field(default_factory=dict)
     #: the robot as planned (:func:`ocp_dance.robots.registry.robot_spec`), or None (older files)
     robot_spec: dict[str, Any] | None = None
+    #: (N, 2) [N] the plan's normal force per sole, or None (methods that plan no forces)
+    foot_force: np.ndarray | None = None
 
     @property
     def plan_contact(self):
@@ -82,6 +87,7 @@ class Motion:
             method=np.asarray(self.method),
             stats_json=np.asarray(json.dumps(self.stats, default=json_default)),
             **({"robot_json": np.asarray(json.dumps(self.robot_spec, default=json_default))} if self.robot_spec else {}),
+            **({"foot_force": np.asarray(self.foot_force, float)} if self.foot_force is not None else {}),
         )
         tmp.replace(p)
 
@@ -125,11 +131,17 @@ class Motion:
                 raise MotionFormatError(p, "robot_json", "expected a JSON string") from None
             if not isinstance(spec, dict):
                 raise MotionFormatError(p, "robot_json", "expected a JSON object")
+        foot_force = None
+        if "foot_force" in z.files:
+            foot_force = np.asarray(z["foot_force"], float)
+            if foot_force.shape != (n, 2) or not np.all(np.isfinite(foot_force)) or np.any(foot_force < 0):
+                raise MotionFormatError(p, "foot_force", f"expected ({n}, 2) finite normal forces >= 0 [N], got shape {foot_force.shape}")
         return cls(
             t=t, q=q, joint_names=[str(x) for x in z["joint_names"]], robot=str(z["robot"]),
             contact=contact, zmp_ref=zmp, urdf=str(z["urdf"]),
             sole_frames=[str(x) for x in z["sole_frames"]], sole_offsets=np.asarray(z["sole_offsets"], float),
             sole_size=np.asarray(z["sole_size"], float), method=str(z["method"]), stats=stats, robot_spec=spec,
+            foot_force=foot_force,
         )
 
 

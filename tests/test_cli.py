@@ -188,6 +188,14 @@ def test_solve_ocp_short_window(tmp_path, capsys):
     rep = json.loads((tmp_path / "o" / "report.json").read_text())
     assert m.method == "ocp" and rep["success"] and rep["evaluation"]["zmp_margin_min_m"] > 0
     assert rep["evaluation"]["joint_pos_violations"] == 0
+    # the plan's normal force per sole, carried for the execution's feed-forward: it holds the
+    # weight (m (g + z'') with the waist nearly still) and only soles in contact carry it
+    from ocp_dance.robots import load_robot
+
+    mg = float(sum(I.mass for I in load_robot("talos").model.inertias)) * 9.81
+    assert m.foot_force is not None and m.foot_force.shape == (len(m.t), 2)
+    assert abs(np.median(m.foot_force.sum(axis=1)) / mg - 1.0) < 0.05
+    assert np.all(m.foot_force[~m.contact] < 0.05 * mg)
 
 
 def test_simulate_a_standing_motion_and_bad_files(tmp_path, capsys):
@@ -214,6 +222,10 @@ def test_simulate_a_standing_motion_and_bad_files(tmp_path, capsys):
     assert code == 0 and "completed" in out and "with the stabilizer" in out
     bad = tmp_path / "bad.npz"
     bad.write_text("not a motion")
+    m.foot_force = np.zeros((3, 2))
+    m.save(tmp_path / "bad_force.npz")
+    code, out, err = run(capsys, "simulate", tmp_path / "bad_force.npz")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "foot_force" in err
     for p in (tmp_path / "missing.npz", bad):
         code, out, err = run(capsys, "simulate", p)
         assert code == 2 and len(err.strip().splitlines()) == 1 and str(p) in err

@@ -89,3 +89,20 @@ def test_evaluator_reports_the_torque_ratio_of_the_unique_static_torques():
     assert met["torque_ratio_max"] == pytest.approx(ratio.max(), rel=1e-3)
     assert met["torque_ratio_joint"] == model.names[1 + int(np.argmax(ratio)) + 1]
     assert met["torque_over_limit_fraction"] == (1.0 if ratio.max() > 1 else 0.0)
+
+
+def test_double_support_follows_the_planned_split_in_mujoco():
+    """A standing Motion whose plan puts 70 % of the weight on the left sole: MuJoCo's measured
+    sole forces follow that split (the QP alone, which knows no plan, splits it about evenly)."""
+    robot = load_robot("talos")
+    t = np.arange(0.0, 1.0 + 1e-9, 0.005)
+    m = motion_of(robot, t, np.tile(robot.standing_q(), (len(t), 1)))
+    mg = float(sum(I.mass for I in robot.model.inertias)) * 9.81
+    share = {}
+    for name, ff in (("qp", None), ("plan", np.tile([0.7 * mg, 0.3 * mg], (len(t), 1)))):
+        m.foot_force = ff
+        rep = simulate(m, robot)
+        F = rep.series["sole_force"][50:, :, 2]  # after 0.5 s, in N
+        share[name] = float(np.mean(F[:, 0] / F.sum(axis=1)))
+    assert abs(share["plan"] - 0.7) < 0.05, share
+    assert abs(share["qp"] - 0.5) < 0.1, share

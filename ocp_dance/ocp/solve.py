@@ -377,8 +377,8 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
     On [t_k, t_k+1] the free joints follow ``integrate(q_k, d(s))`` with the C2 displacement
     :func:`~ocp_dance.ocp.transcription.c2_displacement`; the driven upper-body joints follow
     their spline; the others are held at ``problem.q_upper_ref``. ``contact`` comes from the
-    task processors on the dense grid; ``zmp_ref`` is the CoP of the solved corner forces,
-    linearly interpolated between knots.
+    task processors on the dense grid; ``zmp_ref`` is the CoP of the solved corner forces and
+    ``foot_force`` each sole's normal force, both linearly interpolated between knots.
 
     Raises:
         NoSolutionFound: the result is not a success (unless ``allow_failed``).
@@ -412,7 +412,9 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
     tt = task_trajectories(P.tasks, robot.execution, t)
     # CoP of the knot forces (floor ZMP of the contact wrench), interpolated
     cop_k = np.zeros((len(knots), 2))
+    fz_k = np.zeros((len(knots), 2))
     for k in range(len(knots)):
+        fz_k[k] = [max(0.0, float(np.sum(result.forces[k, i, :, 2]))) for i in range(2)]
         fz, m = 0.0, np.zeros(2)
         for i in range(2):
             pts = corner_points(nlp, result.stance[k, i])
@@ -423,6 +425,7 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
                 m += p * f[2]
         cop_k[k] = m / fz if fz > 1e-9 else np.nan
     zmp = np.column_stack([np.interp(t, knots, cop_k[:, 0]), np.interp(t, knots, cop_k[:, 1])])
+    foot_force = np.column_stack([np.interp(t, knots, fz_k[:, i]) for i in range(2)])
     stats = {"success": result.success, "status": result.status, "iterations": result.iterations,
              "build_time_s": result.build_time, "solve_time_s": result.solve_time,
              "violations": result.violations, "cost_terms": result.cost_terms, "contact": robot.contact.as_dict()}
@@ -431,4 +434,4 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
     return Motion(t=t, q=Q, joint_names=list(robot.actuated_joints), robot=robot.name, contact=tt.contact,
                   zmp_ref=zmp, urdf=robot.urdf, sole_frames=list(robot.sole_frames),
                   sole_offsets=np.asarray(robot.sole_offsets), sole_size=np.asarray(robot.sole_size),
-                  method="ocp", stats=stats, robot_spec=robot_spec(robot))
+                  method="ocp", stats=stats, robot_spec=robot_spec(robot), foot_force=foot_force)

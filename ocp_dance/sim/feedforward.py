@@ -16,6 +16,18 @@ either method) gets the same one here, computed from the Motion alone:
    ``tau_j = tau_full[6:] - J_j^T f`` are the joint torques;
 3. the feed-forward is ``tau_j``.
 
+A double support is statically indeterminate: the QP alone puts the weight where the joint
+torques are least, which can jump at a touch-down (0.22 m g on a foot at the sample it lands)
+and keep a leaving foot loaded up to its lift-off, where the plan moved the load gradually. A
+Motion that carries its plan's normal forces (``motion.foot_force``: the OCP's) adds
+``w_plan |f_z,i - f_z,i^plan|^2`` for each sole in a double support, so the execution moves the
+weight as the plan does. Measured on four OCP motions (slip / spin, QP split -> planned split):
+the default dance on Talos open loop 54.2 mm / 36.7 deg -> 17.9 mm / 2.5 deg, with the
+stabilizer 2.8 / 0.99 -> 2.8 / 1.06; on G1 3.6 / 1.5 -> 4.7 / 1.8 and 15.1 / 4.6 -> 6.1 / 3.1;
+mct_dance 34.3 / 4.9 -> 20.8 / 3.5 and 21.3 / 4.7 -> 20.2 / 2.6; the Charleston 5.4 / 2.1 ->
+6.6 / 2.6 and 2.7 / 0.9 -> 2.4 / 1.0. Motions without planned forces (the baseline's) keep the
+QP's own split.
+
 The QP is solved as a non-negative least-squares problem in the coefficients of the cone's
 edge rays (scipy's exact active-set NNLS). proxsuite's dense solver, tried first, reported
 this always-feasible problem primal infeasible at about 0.1 % of the samples of a dance.
@@ -31,6 +43,9 @@ __all__ = ["feedforward_torques"]
 W_NEWTON_EULER = 1e5
 #: regularisation of the corner forces [1/N^2].
 EPS_FORCE = 1e-8
+#: weight of a double support's planned per-sole normal force (in units of the weight), against
+#: the effort-normalised joint torques (weight 1 each) and the Newton-Euler rows.
+W_PLAN_SPLIT = 1e3
 
 
 def _sole_corner_jacobians(robot, q, data, side: int, pin) -> np.ndarray:
@@ -56,9 +71,10 @@ def _rays(c: float, n: int) -> np.ndarray:
     return np.kron(np.eye(n), E)
 
 
-def _distribute(Jb, Jj, tau_full, effort, c, scale) -> np.ndarray:
+def _distribute(Jb, Jj, tau_full, effort, c, scale, fz_plan=None) -> np.ndarray:
     """Corner forces [N] (3 n,) of one sample: the QP of the module docstring as a
-    non-negative least-squares problem in the cone rays' coefficients (exact, active set)."""
+    non-negative least-squares problem in the cone rays' coefficients (exact, active set);
+    ``fz_plan`` (n_soles,) [N]: the planned normal force of each sole, or None."""
     from scipy.optimize import nnls
 
     n = Jb.shape[1] // 3
@@ -66,6 +82,12 @@ def _distribute(Jb, Jj, tau_full, effort, c, scale) -> np.ndarray:
     rows = np.vstack([np.sqrt(W_NEWTON_EULER) * Jb @ G / scale, (Jj @ G) / effort[:, None],
                       np.sqrt(EPS_FORCE) * scale * np.eye(G.shape[1])])
     rhs = np.concatenate([np.sqrt(W_NEWTON_EULER) * tau_full[:6] / scale, tau_full[6:] / effort, np.zeros(G.shape[1])])
+    if fz_plan is not None:
+        Z = np.zeros((len(fz_plan), G.shape[0]))  # each sole's normal force: its corners' z rows
+        for j in range(len(fz_plan)):
+            Z[j, 12 * j + 2:12 * j + 12:3] = 1.0
+        rows = np.vstack([rows, np.sqrt(W_PLAN_SPLIT) * (Z @ G) / scale])
+        rhs = np.concatenate([rhs, np.sqrt(W_PLAN_SPLIT) * np.asarray(fz_plan, float) / scale])
     lam, _ = nnls(rows, rhs, maxiter=50 * G.shape[1])
     return G @ lam
 
@@ -89,6 +111,7 @@ def feedforward_torques(motion, robot, mu: float | None = None) -> tuple[np.ndar
     dt = float(np.median(np.diff(t)))
     V, A = finite_difference_derivatives(model, Q, dt)
     C = np.asarray(motion.contact, bool)
+    F_plan = None if getattr(motion, "foot_force", None) is None else np.asarray(motion.foot_force, float)
     nv = model.nv
     effort = np.maximum(np.asarray(model.effortLimit[6:], float), 1.0)
     c = (robot.contact.mu if mu is None else float(mu)) / np.sqrt(2.0)
@@ -106,7 +129,8 @@ def feedforward_torques(motion, robot, mu: float | None = None) -> tuple[np.ndar
         pin.updateFramePlacements(model, data)
         J = np.vstack([_sole_corner_jacobians(robot, Q[k], data, i, pin) for i in sides])  # (12 n, nv)
         Jb, Jj = J[:, :6].T, J[:, 6:].T  # the root's and the joints' generalized force of f: J^T f
-        f = _distribute(Jb, Jj, tau_full, effort, c, scale)
+        fz_plan = F_plan[k, sides] if F_plan is not None and len(sides) == 2 else None
+        f = _distribute(Jb, Jj, tau_full, effort, c, scale, fz_plan)
         tau[k] = tau_full[6:] - Jj @ f
         res[k] = float(np.linalg.norm(Jb @ f - tau_full[:6]))
     return tau, res
