@@ -94,7 +94,8 @@ class SimReport:
     #: time series sampled every ``series_dt`` of simulated time: ``t`` (n,), measured ``zmp``
     #: (n, 2; NaN without floor contact), ``zmp_ref`` (n, 2), ``base`` position (n, 3) and the
     #: soles' planar poses ``sole`` (n, 2, 3: x, y, yaw; left, right), the floor's force on each
-    #: sole ``sole_force`` (n, 2, 3) [N, world axes].
+    #: sole ``sole_force`` (n, 2, 3) [N, world axes], the stabilizer's waist offset
+    #: ``waist_offset`` (n, 2) [m] (zero open loop).
     series: dict = field(default_factory=dict, repr=False)
 
     def as_dict(self, series: bool = False) -> dict:
@@ -245,7 +246,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     load = P.load_fraction * float(np.sum(m.body_mass)) * 9.81
     force6 = np.zeros(6)
     every = max(1, int(round(series_dt / dt)))
-    ser = {"t": [], "zmp": [], "zmp_ref": [], "base": [], "sole": [], "sole_force": []}
+    ser = {"t": [], "zmp": [], "zmp_ref": [], "base": [], "sole": [], "sole_force": [], "waist_offset": []}
     wall = time.perf_counter()
     for s in range(n + 1):
         t = t_ref[0] + s * dt
@@ -313,6 +314,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
             ser["base"].append(d.qpos[0:3].copy())
             ser["sole"].append([_sole_pose(d, sim, 0), _sole_pose(d, sim, 1)])
             ser["sole_force"].append(f_sole.copy())
+            ser["waist_offset"].append(e_waist.copy())
         # slip and spin per contact interval, from the sole's pose when it first carries load
         # (touch-down, which may come after the planned contact start); the landing error there
         for i in range(2):
