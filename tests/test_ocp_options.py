@@ -31,6 +31,8 @@ def test_defaults_and_overrides():
     ({"margins": {"mu": 0.4}}, "ocp.margins.mu"),
     ({"weights": {"lnding": 1.0}}, "ocp.weights.lnding"),
     ({"margins": {"cop": -0.01}}, "ocp.margins.cop"),
+    ({"margins": {"friction": 1.5}}, "ocp.margins.friction"),
+    ({"margins": {"friction": 0}}, "ocp.margins.friction"),
     ({"window_s": 5.0, "overlap_s": 6.0}, "ocp.overlap_s"),
 ])
 def test_bad_fields_name_the_field(table, field):

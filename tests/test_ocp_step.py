@@ -461,12 +461,15 @@ def test_joint_torque_rows_are_pinocchio_inverse_dynamics_minus_the_corner_force
     the forces from the ray weights), over ``(1 - margins.torque) effort``; at a random point in
     double support and in single support (the swing foot's forces are then bounded to zero by
     no_contact_force and do not enter the check)."""
-    from ocp_dance.ocp.transcription import pyramid_rays
+    from ocp_dance.ocp.transcription import plan_mu, pyramid_rays
 
     P = make_problem(talos, one_step(talos, 0.2), window=(0.0, 2.0), dt_ocp=0.04, upper=waving_arms(talos))
     nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)
     model, data = nlp.twin.model, nlp.twin.model.createData()
-    rays = pyramid_rays(P.robot.contact.mu)
+    # the plan's pyramid: margins.friction of the contact model's mu
+    assert plan_mu(P.robot, P.margins) == pytest.approx(P.margins.friction * P.robot.contact.mu)
+    assert P.margins.friction < 1.0
+    rays = pyramid_rays(plan_mu(P.robot, P.margins))
     L, W = talos.sole_size
     cx, cy = L / 2 - P.margins.cop, W / 2 - P.margins.cop
     corners = np.array([[cx, cy, 0], [cx, -cy, 0], [-cx, -cy, 0], [-cx, cy, 0]])

@@ -109,6 +109,8 @@ def ocp_options(table: dict | None, source) -> OcpOptions:
                 raise ProblemDefinitionError(source, f"ocp.{key}.{k}", f"a known key ({', '.join(sorted(names))})")
             if not _number(v) or v < 0:
                 raise ProblemDefinitionError(source, f"ocp.{key}.{k}", f"a non-negative number, got {v!r}")
+            if key == "margins" and k == "friction" and not 0 < v <= 1:
+                raise ProblemDefinitionError(source, "ocp.margins.friction", f"a fraction of the contact model's mu in (0, 1], got {v!r}")
         kw[key] = cls(**{k: float(v) for k, v in sub.items()})
     opts = OcpOptions(**kw)
     if opts.overlap_s >= opts.window_s:

@@ -92,6 +92,11 @@ class Margins:
             dancer's mid-point): a swing foot skimming the floor (the default dance's OCP lifted
             it 2 cm where the reference and the baseline lift it 6 cm) brushes it at a few
             millimetres of tracking error.
+        friction: [-] fraction of the contact model's ``mu`` the corner forces may use: they lie
+            in the pyramid inscribed in the cone of ``friction mu``
+            (:func:`~ocp_dance.ocp.transcription.plan_mu`), so a floor up to ``1 - friction``
+            less grippy than the one planned for (the robustness suite's friction condition:
+            0.8 mu) still holds every planned force. 1 plans on the contact model's own cone.
         yaw_friction: [-] fraction of the torsional friction limit ``mu f_z r_yaw`` (the robot's
             contact model, ``robot.contact``: the corner forces lie in its cone's inscribed
             pyramid ``|f_x|, |f_y| <= mu / sqrt(2) f_z``) the yaw
@@ -140,6 +145,7 @@ class Margins:
     collision_screen: float = 0.03
     mid_clearance: float = 0.02
     swing_height: float = 0.5
+    friction: float = 0.8
     yaw_friction: float = 0.6
     velocity: float = 0.03
     knee_bend: float = 0.4

@@ -22,7 +22,7 @@ from ..baseline.processors import task_trajectories
 from ..errors import OcpDanceError
 from ..motion import Motion
 from .problem import DanceProblem, _rpy_to_rot
-from .transcription import GRAVITY, Nlp, c2_displacement, pyramid_rays, transcribe
+from .transcription import GRAVITY, Nlp, c2_displacement, plan_mu, pyramid_rays, transcribe
 
 __all__ = ["NoSolutionFound", "SolveResult", "solve", "to_motion"]
 
@@ -344,7 +344,7 @@ def _result(nlp: Nlp, xval: np.ndarray, sol, st, tol_check: float) -> SolveResul
     v[:, nlp.tv_free] = nlp.block(xval, "v").T
     a[:, nlp.tv_free] = nlp.block(xval, "a").T
     lam = nlp.block(xval, "f").T.reshape(K, 2, 4, 4)
-    fsc = np.einsum("ce,kije->kijc", pyramid_rays(P.robot.contact.mu), lam)
+    fsc = np.einsum("ce,kije->kijc", pyramid_rays(plan_mu(P.robot, P.margins)), lam)
     stance = nlp.block(xval, "s").T.reshape(K, 2, 3)
     jerk = nlp.block(xval, "j").T / np.append(nlp.h, 1.0)[:, None]  # (last knot: zero)
     mg = nlp.twin.mass * GRAVITY

@@ -236,6 +236,12 @@ def knee_flexion_min(robot, M, extra: float = 0.0) -> np.ndarray:
     return np.maximum(robot.execution.theta_s, min(M.knee_bend + extra, 0.9) * flex) + M.joint
 
 
+def plan_mu(robot, margins) -> float:
+    """[-] the friction coefficient the plan's corner forces use: ``margins.friction`` times the
+    contact model's ``mu`` (the one source for the transcription and the re-check)."""
+    return float(margins.friction) * float(robot.contact.mu)
+
+
 def pyramid_rays(mu: float) -> np.ndarray:
     """(3, 4) edge rays ``(+-mu', +-mu', 1)``, ``mu' = mu / sqrt(2)``, of the friction pyramid
     ``|f_x|, |f_y| <= mu' f_z`` inscribed in the Coulomb cone of coefficient mu (world axes;
@@ -885,7 +891,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
         moving[jm.idx_q:jm.idx_q + jm.nq] = True
     frozen = np.where(moving, 0.0, P.q_upper_ref)
     key = (robot.name, str(robot.urdf), tuple(P.free_joints), tuple(P.driven_joints), frozen.tobytes(),
-           P.margins, tuple(map(float, robot.sole_size)), id(proxies), bool(codegen))
+           P.margins, robot.contact, tuple(map(float, robot.sole_size)), id(proxies), bool(codegen))
     if key in _KITS:
         return _KITS[key]
     M = P.margins
@@ -943,7 +949,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
     sole_sup, sole_swing, sole_vel, sole_acc, corner_z, sole_z, cop_mom, yawf = [], [], [], [], [], [], [], []
     corner_forces: tuple[list, list] = ([], [])  # per foot: (world point, force [in m g]) of each corner
     mu_f = robot.contact.mu
-    rays = ca.DM(pyramid_rays(mu_f))
+    rays = ca.DM(pyramid_rays(plan_mu(robot, M)))
     # largest torsional friction moment of the sole (the contact model's): mu f_z r_yaw
     r_eq = robot.contact.r_yaw
     F_tot = ca.SX.zeros(3)
