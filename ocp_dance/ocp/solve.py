@@ -410,22 +410,17 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
         qs = robot.model.idx_qs
         Q[:, [qs[robot.model.getJointId(j)] for j in P.driven_joints]] = spl(t)[:, cols]
     tt = task_trajectories(P.tasks, robot.execution, t)
-    # CoP of the knot forces (floor ZMP of the contact wrench), interpolated
-    cop_k = np.zeros((len(knots), 2))
-    fz_k = np.zeros((len(knots), 2))
+    # each sole's normal force and the CoP of the knot forces (floor ZMP of the contact
+    # wrench), interpolated
+    fz_k = result.forces[..., 2].sum(axis=2)  # (K, 2) [N]
+    cop_k = np.full((len(knots), 2), np.nan)
     for k in range(len(knots)):
-        fz_k[k] = [max(0.0, float(np.sum(result.forces[k, i, :, 2]))) for i in range(2)]
-        fz, m = 0.0, np.zeros(2)
-        for i in range(2):
-            pts = corner_points(nlp, result.stance[k, i])
-            for j in range(4):
-                p = pts[j, :2]
-                f = result.forces[k, i, j]
-                fz += f[2]
-                m += p * f[2]
-        cop_k[k] = m / fz if fz > 1e-9 else np.nan
+        m = sum(corner_points(nlp, result.stance[k, i])[:, :2].T @ result.forces[k, i, :, 2] for i in range(2))
+        if fz_k[k].sum() > 1e-9:
+            cop_k[k] = m / fz_k[k].sum()
     zmp = np.column_stack([np.interp(t, knots, cop_k[:, 0]), np.interp(t, knots, cop_k[:, 1])])
-    foot_force = np.column_stack([np.interp(t, knots, fz_k[:, i]) for i in range(2)])
+    # (the ray weights are >= 0 within the solver's tolerance: clipped, the forces stay >= 0)
+    foot_force = np.column_stack([np.interp(t, knots, np.maximum(fz_k[:, i], 0.0)) for i in range(2)])
     stats = {"success": result.success, "status": result.status, "iterations": result.iterations,
              "build_time_s": result.build_time, "solve_time_s": result.solve_time,
              "violations": result.violations, "cost_terms": result.cost_terms, "contact": robot.contact.as_dict()}
