@@ -127,3 +127,48 @@ def test_stabilizer_removes_the_zmp_error_of_a_model_error():
 
 def rep_joints(robot):
     return set(robot.actuated_joints)
+
+
+def test_anchor_recovers_the_planar_transform_of_the_soles():
+    """_anchor: the plan's floor frame -> the measured one, from the loaded soles (a rigid planar
+    transform applied to planned sole poses is recovered; pinocchio's SE3 is the reference)."""
+    from ocp_dance.sim.run import _anchor, _apply
+
+    rng = np.random.default_rng(3)
+    yaw, tr = 0.17, np.array([0.05, -0.03])
+    M = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, yaw), np.r_[tr, 0.0])
+    plan = [np.r_[rng.uniform(-1, 1, 2), rng.uniform(-3, 3)] for _ in range(2)]
+    meas = [np.r_[(M.act(np.r_[p[:2], 0.0]))[:2], p[2] + yaw] for p in plan]
+    a = _anchor(np.zeros(3), [(meas[0], plan[0], 300.0), (meas[1], plan[1], 100.0)])
+    assert np.allclose(a, [yaw, *tr], atol=1e-12)
+    x = rng.uniform(-1, 1, 2)
+    assert np.allclose(_apply(a, x), M.act(np.r_[x, 0.0])[:2], atol=1e-12)
+    assert np.array_equal(_anchor(a, []), a)  # no loaded sole: the last anchor is kept
+
+
+def test_stabilizer_references_follow_the_measured_soles():
+    """A robot that has drifted from its plan (here the plan's third sample onwards places the
+    whole standing robot 6 cm aside and 10 deg turned, where it cannot go) keeps its balance about
+    its own soles: the stabilizer compares the measured ZMP and CoM with the plan's carried onto
+    the measured soles, so its waist offset is the one of the same plan without the drift
+    (compared in the plan's frame it would chase 6 cm and saturate at its 3 cm cap). No
+    feed-forward: its inverse dynamics would see the plan's jump as a kick."""
+    robot = load_robot("talos")
+    t = np.arange(0.0, 3.0 + 1e-9, 0.005)
+    q0 = robot.standing_q()
+    data = robot.model.createData()
+
+    def waist(M):
+        q1 = q0.copy()
+        q1[:7] = pin.SE3ToXYZQUAT(M * pin.XYZQUATToSE3(q0[:7]))
+        Q = np.tile(q1, (len(t), 1))
+        Q[:2] = q0  # starts at rest where it stands
+        motion = motion_of(robot, t, Q)
+        motion.zmp_ref[:] = [pin.centerOfMass(robot.model, data, q)[:2] for q in Q]
+        rep = simulate(motion, robot, stabilizer=True, feedforward=False)
+        assert rep.completed
+        return rep.series["waist_offset"]
+
+    plain = waist(pin.SE3.Identity())
+    drift = waist(pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, np.radians(10.0)), np.array([0.0, 0.06, 0.0])))
+    assert np.abs(drift - plain).max() < 0.002, np.abs(drift - plain).max()

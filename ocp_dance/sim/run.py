@@ -52,7 +52,10 @@ __all__ = ["SimReport", "simulate"]
 #     de/dt = k_zmp (p - p_ref) - k_com (c - c_ref),   |e| <= max_m,
 #
 # p the ZMP measured from the floor forces (low-passed, filter_s), c the measured centre of
-# mass, refs from the Motion; e is realised by the legs with the soles held
+# mass, refs from the Motion carried onto the measured soles (:func:`_anchor`: a robot executing
+# open loop drifts from its plan over a dance, and its balance is about its own soles, not about
+# the plan's; compared in the plan's frame, G1's default dance kept the waist at its cap for the
+# last 6 s); e is realised by the legs with the soles held
 # (:func:`_waist_shift_maps`). On the linear inverted pendulum (w^2 = g / z_c) the error dynamics
 # have the characteristic polynomial s^2 + (w^2 / k_zmp) s + w^2 (k_com / k_zmp - 1): stable for
 # k_com > k_zmp > 0 (``SimParams.stabilizer_*``, checked when the table is parsed). A ZMP-only
@@ -111,6 +114,32 @@ def _sole_pose(d, sim: SimModel, i: int) -> np.ndarray:
     R = d.geom_xmat[g].reshape(3, 3)
     p = d.geom_xpos[g] - R[:, 2] * float(sim.model.geom_size[g][2])
     return np.array([p[0], p[1], np.arctan2(R[1, 0], R[0, 0])])
+
+
+def _anchor(prev: np.ndarray, feet) -> np.ndarray:
+    """The planar transform (yaw, x, y) that carries the plan's floor frame onto the measured one,
+    from the soles that carry load where the plan has them in contact: ``feet`` holds (measured
+    (x, y, yaw), planned (x, y, yaw), normal force [N]) per such sole; the angle and the
+    translation are their force-weighted means. No loaded sole: ``prev`` is kept.
+
+    An open-loop robot drifts from the plan over a dance (a few degrees of sole spin per stance
+    turn every later landing), so the plan's ZMP and centre of mass, which are placed relative to
+    its soles, are compared with the measured ones relative to the measured soles."""
+    if not feet:
+        return prev
+    w = np.array([f for _, _, f in feet], float)
+    th = np.array([np.angle(np.exp(1j * (m[2] - p[2]))) for m, p, _ in feet])
+    yaw = float(np.arctan2(w @ np.sin(th), w @ np.cos(th)))
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, -s], [s, c]])
+    tr = sum(wi * (np.asarray(m[:2]) - R @ np.asarray(p[:2])) for wi, (m, p, _) in zip(w, feet)) / w.sum()
+    return np.array([yaw, tr[0], tr[1]])
+
+
+def _apply(anchor: np.ndarray, p) -> np.ndarray:
+    """A plan's floor point (x, y) in the measured floor frame (:func:`_anchor`)."""
+    c, s = np.cos(anchor[0]), np.sin(anchor[0])
+    return np.array([c * p[0] - s * p[1] + anchor[1], s * p[0] + c * p[1] + anchor[2]])
 
 
 def _waist_shift_maps(robot, Q: np.ndarray, sim: SimModel) -> np.ndarray:
@@ -212,6 +241,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         ff_ratio = (None, "")
     shift_maps = _waist_shift_maps(robot, Q, sim) if stabilizer else None
     e_waist, err_f = np.zeros(2), np.zeros(2)
+    anchor = np.zeros(3)  # (yaw, x, y): the plan's floor frame -> the measured one (see _anchor)
     if stabilizer:
         dcom = pm.createData()
         com_ref = np.array([pin.centerOfMass(pm, dcom, q)[:2] for q in Q])
@@ -258,8 +288,9 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         vref = (1 - w) * ref_vel[k] + w * ref_vel[k + 1] if len(t_ref) > 1 else ref_vel[0]
         fk = (1 - w) * ff[k] + w * ff[k + 1] if len(t_ref) > 1 else ff[0]
         d.ctrl[:] = ref + lead * vref + fk
-        if shift_maps is not None:
-            d.ctrl[:] += shift_maps[kn] @ e_waist
+        if shift_maps is not None:  # e_waist is in the floor's axes, the maps in the plan's
+            ca, sa = np.cos(anchor[0]), np.sin(anchor[0])
+            d.ctrl[:] += shift_maps[kn] @ np.array([ca * e_waist[0] + sa * e_waist[1], -sa * e_waist[0] + ca * e_waist[1]])
         if n_delay:
             cmd = d.ctrl.copy()
             if ring is None:
@@ -298,12 +329,16 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         if fall_t is None and d.qpos[2] < fall_height * Q[kn][2]:
             fall_t, reason = t + dt, f"base at {d.qpos[2]:.3f} m, below {fall_height:g} of the planned {Q[kn][2]:.3f} m"
         zref = motion.zmp_ref[kn] if motion.zmp_ref is not None else np.full(2, np.nan)
+        if shift_maps is not None:
+            anchor = _anchor(anchor, [(_sole_pose(d, sim, i), plan_sole[kn, i], f_sole[i, 2])
+                                      for i in range(2) if C[kn, i] and f_sole[i, 2] > load])
         if fz > 1e-6 and np.all(np.isfinite(zref)):
             zerr.append(float(np.linalg.norm(mom / fz - zref)))
             if shift_maps is not None and fz > load:
-                err_f += (dt / P.stabilizer_filter_s) * (mom / fz - zref - err_f)
+                err_f += (dt / P.stabilizer_filter_s) * (mom / fz - _apply(anchor, zref) - err_f)
         if shift_maps is not None:
-            e_waist += dt * (P.stabilizer_k_zmp * err_f - P.stabilizer_k_com * (d.subtree_com[0][:2] - com_ref[kn]))
+            e_waist += dt * (P.stabilizer_k_zmp * err_f
+                             - P.stabilizer_k_com * (d.subtree_com[0][:2] - _apply(anchor, com_ref[kn])))
             nrm = float(np.linalg.norm(e_waist))
             if nrm > P.stabilizer_max_m:
                 e_waist *= P.stabilizer_max_m / nrm
