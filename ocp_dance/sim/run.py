@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..util import wrap_angle
 from .model import SimModel, build_model, qpos_from_pinocchio
 
 __all__ = ["SimReport", "simulate"]
@@ -128,18 +129,22 @@ def _anchor(prev: np.ndarray, feet) -> np.ndarray:
     if not feet:
         return prev
     w = np.array([f for _, _, f in feet], float)
-    th = np.array([np.angle(np.exp(1j * (m[2] - p[2]))) for m, p, _ in feet])
+    th = wrap_angle([m[2] - p[2] for m, p, _ in feet])
     yaw = float(np.arctan2(w @ np.sin(th), w @ np.cos(th)))
-    c, s = np.cos(yaw), np.sin(yaw)
-    R = np.array([[c, -s], [s, c]])
+    R = _rot(yaw)
     tr = sum(wi * (np.asarray(m[:2]) - R @ np.asarray(p[:2])) for wi, (m, p, _) in zip(w, feet)) / w.sum()
     return np.array([yaw, tr[0], tr[1]])
 
 
+def _rot(yaw: float) -> np.ndarray:
+    """(2, 2) rotation of the floor plane by ``yaw`` [rad]."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s], [s, c]])
+
+
 def _apply(anchor: np.ndarray, p) -> np.ndarray:
     """A plan's floor point (x, y) in the measured floor frame (:func:`_anchor`)."""
-    c, s = np.cos(anchor[0]), np.sin(anchor[0])
-    return np.array([c * p[0] - s * p[1] + anchor[1], s * p[0] + c * p[1] + anchor[2]])
+    return _rot(anchor[0]) @ np.asarray(p, float)[:2] + anchor[1:]
 
 
 def _waist_shift_maps(robot, Q: np.ndarray, sim: SimModel) -> np.ndarray:
@@ -289,8 +294,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         fk = (1 - w) * ff[k] + w * ff[k + 1] if len(t_ref) > 1 else ff[0]
         d.ctrl[:] = ref + lead * vref + fk
         if shift_maps is not None:  # e_waist is in the floor's axes, the maps in the plan's
-            ca, sa = np.cos(anchor[0]), np.sin(anchor[0])
-            d.ctrl[:] += shift_maps[kn] @ np.array([ca * e_waist[0] + sa * e_waist[1], -sa * e_waist[0] + ca * e_waist[1]])
+            d.ctrl[:] += shift_maps[kn] @ (_rot(anchor[0]).T @ e_waist)
         if n_delay:
             cmd = d.ctrl.copy()
             if ring is None:
@@ -329,8 +333,10 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         if fall_t is None and d.qpos[2] < fall_height * Q[kn][2]:
             fall_t, reason = t + dt, f"base at {d.qpos[2]:.3f} m, below {fall_height:g} of the planned {Q[kn][2]:.3f} m"
         zref = motion.zmp_ref[kn] if motion.zmp_ref is not None else np.full(2, np.nan)
+        # the soles' planar poses where the plan has them in contact (the anchor, slip and spin)
+        poses = [_sole_pose(d, sim, i) if C[kn, i] else None for i in range(2)]
         if shift_maps is not None:
-            anchor = _anchor(anchor, [(_sole_pose(d, sim, i), plan_sole[kn, i], f_sole[i, 2])
+            anchor = _anchor(anchor, [(poses[i], plan_sole[kn, i], f_sole[i, 2])
                                       for i in range(2) if C[kn, i] and f_sole[i, 2] > load])
         if fz > 1e-6 and np.all(np.isfinite(zref)):
             zerr.append(float(np.linalg.norm(mom / fz - zref)))
@@ -362,7 +368,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
                           "landing": bool(kn > 0 and not C[kn - 1, i])}
                 contacts.append(cur[i])
             cur[i]["t1_s"] = float(t)
-            pose = _sole_pose(d, sim, i)
+            pose = poses[i]
             if start[i] is None:
                 if f_sole[i, 2] < load:
                     continue
@@ -374,7 +380,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
                                      "err_m": err})
                 continue
             sl = float(np.linalg.norm(pose[:2] - start[i][:2]))
-            sp = abs(float(np.angle(np.exp(1j * (pose[2] - start[i][2])))))
+            sp = abs(float(wrap_angle(pose[2] - start[i][2])))
             slip, spin = max(slip, sl), max(spin, sp)
             cur[i]["slip_m"], cur[i]["spin_rad"] = max(cur[i]["slip_m"], sl), max(cur[i]["spin_rad"], sp)
         if fall_t is not None:
