@@ -68,7 +68,7 @@ from .motion import Motion
 from .tasks.model import Squat, Step, TaskSequence
 from .zmp import finite_difference_derivatives, zmp_from_momentum_rate
 from .contact import contact_wrench, equivalent_friction_radius  # noqa: F401 (re-exported)
-from .util import wrap_angle
+from .util import planar_pose, wrap_angle
 
 SIDES = ("left", "right")
 LIMIT_TOL = 1e-9  # [rad] tolerance of the joint position limit check
@@ -106,12 +106,6 @@ class Evaluation:
 # ------------------------------------------------------------------------------------------
 # Geometry helpers
 # ------------------------------------------------------------------------------------------
-
-
-def planar_pose(M: pin.SE3) -> np.ndarray:
-    """(3,) [x, y, yaw] of a placement: translation x, y and ``atan2(R[1,0], R[0,0])``."""
-    R = M.rotation
-    return np.array([M.translation[0], M.translation[1], math.atan2(R[1, 0], R[0, 0])])
 
 
 def sole_corners(pose: np.ndarray, size: np.ndarray) -> np.ndarray:

@@ -10,6 +10,12 @@ def wrap_angle(a):
     return (np.asarray(a, float) + np.pi) % (2 * np.pi) - np.pi
 
 
+def planar_pose(M) -> np.ndarray:
+    """(3,) [x, y, yaw] of a placement (``pin.SE3``): translation x, y and ``atan2(R[1,0], R[0,0])``."""
+    R = M.rotation
+    return np.array([M.translation[0], M.translation[1], float(np.arctan2(R[1, 0], R[0, 0]))])
+
+
 def true_runs(mask: np.ndarray, inclusive: bool = False) -> list[tuple[int, int]]:
     """Index runs where the boolean ``mask`` (N,) is True: ``[start, stop)``, or
     ``[start, last]`` with ``inclusive``."""

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..util import wrap_angle
+from ..util import planar_pose, wrap_angle
 from .model import SimModel, build_model, qpos_from_pinocchio
 
 __all__ = ["SimReport", "simulate"]
@@ -260,9 +260,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         d.qvel[sim.dof_adr] = v0[jv]
     mujoco.mj_forward(m, d)
 
-    # the plan's planar sole poses at the reference samples (the evaluator's definitions)
-    from ..evaluate import planar_pose
-
+    # the plan's planar sole poses at the reference samples (util.planar_pose, as the evaluator's)
     data = pm.createData()
     plan_sole = np.array([[planar_pose(robot.sole_placement(q, side, data)) for side in ("left", "right")] for q in Q])
     C = np.asarray(motion.contact, bool)
