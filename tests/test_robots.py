@@ -19,7 +19,7 @@ from ocp_dance.robots import (
     load_robot,
     measure_sole,
 )
-from ocp_dance.robots.registry import CONFIG_DIR
+from ocp_dance.robots.registry import CONFIG_DIR, DEFAULT_ARMATURE
 from ocp_dance.robots.stance import joint_axis
 
 ROBOTS = ["talos", "g1"]
@@ -186,6 +186,12 @@ def test_missing_frame_lists_frames(tmp_path):
         ('"head_1_joint", "head_2_joint",\n]', '"head_1_joint",\n]', "joints.upper_body"),  # incomplete
         ("sole_size = [0.2043, 0.1241]", "sole_size = [0.2043]", "feet.sole_size"),
         ("h_w = 0.97", "h_w = 1.2", "execution.h_w"),  # above the extended legs
+        ("armature_from_srdf = true", "armature_from_srdf = true\narmature = { leg_left_9_joint = 0.1 }",
+         "actuators.armature.leg_left_9_joint"),  # not a joint
+        ("armature_from_srdf = true", "armature_from_srdf = true\narmature_default = -0.01",
+         "actuators.armature_default"),  # negative
+        ("armature_from_srdf = true", 'armature_from_srdf = "yes"', "actuators.armature_from_srdf"),
+        ("armature_from_srdf = true", "armature_from_srdf = true\nrotor = 1", "actuators.rotor"),
     ],
 )
 def test_bad_toml_names_key(tmp_path, old, new, key):
@@ -203,6 +209,7 @@ def test_third_robot_is_one_toml(tmp_path):
     text = (CONFIG_DIR / "talos.toml").read_text()
     text = text.replace('urdf = "talos_data/robots/talos_reduced.urdf"', f'urdf = "{talos.urdf_path}"')
     text = text.replace('srdf = "talos_data/srdf/talos.srdf"\n', "").replace("h_w = 0.97", "h_w = 1.0")
+    text = text.replace("armature_from_srdf = true", "armature = { leg_left_4_joint = 0.2 }")
     p = tmp_path / "tall_talos.toml"
     p.write_text('name = "tall_talos"\n' + text)
     r = load_robot(str(p))
@@ -211,3 +218,24 @@ def test_third_robot_is_one_toml(tmp_path):
     assert q[2] == pytest.approx(1.0, abs=1e-6)
     assert abs(_sole(r, q, 0).translation[2]) < 1e-6
     assert np.all(r.knee_margin(q) < talos.knee_margin(talos.standing_q()))
+    # no rotor data but one joint's: armature_default elsewhere
+    arm = {r.model.names[j]: r.model.armature[r.model.joints[j].idx_v] for j in range(2, r.model.njoints)}
+    assert arm.pop("leg_left_4_joint") == 0.2 and set(arm.values()) == {DEFAULT_ARMATURE}
+
+
+def test_armature_is_the_robots_rotor_data():
+    """Talos' armature is its SRDF's ``<rotor_params>`` (read here with the standard XML
+    parser: rotor inertia x gear ratio^2); joints it does not list get the default. G1's is
+    the TOML's table (Unitree's motors: knee 7520-22, 0.0251 kg m^2)."""
+    talos = load_robot("talos")
+    m = talos.model
+    listed = {e.get("name"): float(e.get("mass")) * float(e.get("gear_ratio")) ** 2
+              for e in ET.parse(talos.srdf_path).getroot().find("rotor_params")}
+    for j in range(2, m.njoints):
+        expect = listed.get(m.names[j], DEFAULT_ARMATURE)
+        assert m.armature[m.joints[j].idx_v] == pytest.approx(expect, rel=1e-12), m.names[j]
+    assert listed["leg_left_4_joint"] == pytest.approx(0.1) and "gripper_left_joint" not in listed
+    assert np.all(m.armature[:6] == 0)
+    g1 = load_robot("g1").model
+    assert g1.armature[g1.joints[g1.getJointId("left_knee_joint")].idx_v] == pytest.approx(0.025102)
+    assert g1.armature[g1.joints[g1.getJointId("left_wrist_yaw_joint")].idx_v] == pytest.approx(0.00425)

@@ -77,3 +77,25 @@ def test_standing_posture_stands_for_5_s(robot_sim):
     up = d.xmat[1].reshape(3, 3)[:, 2]
     assert np.degrees(np.arccos(np.clip(up[2], -1, 1))) < 2.0
     assert np.abs(d.qpos[sim.qpos_adr] - d.ctrl).max() < 0.03
+
+
+def test_joint_space_inertia_and_armature_match_pinocchio(robot_sim):
+    """MuJoCo's joint-space inertia (``mj_fullM``) equals Pinocchio's ``crba``, which adds the
+    robot TOML's armature (reflected rotor inertia) on the joints' diagonal: the simulated
+    robot has the rotors the OCP and the feed-forward plan with."""
+    robot, sim = robot_sim
+    m, pm = sim.model, robot.model
+    assert np.all(pm.armature[6:] > 0)
+    np.testing.assert_allclose(m.dof_armature[6:], pm.armature[6:], rtol=0, atol=1e-15)
+    d, data = mujoco.MjData(m), pm.createData()
+    for seed in range(2):
+        pin.seed(seed)
+        q = pin.randomConfiguration(pm)
+        q[:3] = [0.1, -0.2, 0.9]
+        d.qpos[:] = qpos_from_pinocchio(sim, robot, q)
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        Mp = pin.crba(pm, data, q)
+        Mp = np.triu(Mp) + np.triu(Mp, 1).T
+        np.testing.assert_allclose(M[6:, 6:], Mp[6:, 6:], rtol=0, atol=1e-9 * np.abs(Mp).max())

@@ -122,6 +122,7 @@ def test_joint_torques_are_pinocchios_rnea(setup):
     from outside), at random states, on the full model and on a reduced one (legs free, the
     rest frozen)."""
     robot, twin = setup
+    assert np.all(robot.model.armature[6:] > 0)  # the rotors' term is exercised
     for model, tw in ((robot.model, twin),
                       (None, None)):
         if model is None:

@@ -281,8 +281,10 @@ class CasadiTwin:
         supplied from outside: no contact force here), by a backward pass over the same world
         recursion as :meth:`_momentum`: the subtree of joint j needs the wrench
         ``sum_i (m_i (c_i'' - g), Ic_i dw_i + w_i x Ic_i w_i)`` about its origin, and the
-        torque is its moment's component along the joint's world axis. Revolute joints only
-        besides the root (the robots of the registry)."""
+        torque is its moment's component along the joint's world axis, plus the joint's
+        armature (``model.armature``, reflected rotor inertia) times its acceleration, as
+        Pinocchio's rnea adds it. Revolute joints only besides the root (the robots of the
+        registry)."""
         model = self.model
         oR, op = self._forward_kinematics(q)
         w, dw, vo, ao = self._body_motion(oR, op, v, a)
@@ -315,7 +317,9 @@ class CasadiTwin:
             if jt.kind != "revolute":
                 raise ValueError(f"joint torques: joint {model.names[j]} is {jt.kind}, only revolute joints are supported")
             zj = ca.mtimes(oR[j], ca.DM(jt.axis))
-            tau.append(ca.dot(zj, N[j] - ca.cross(op[j], F[j])))
+            t = ca.dot(zj, N[j] - ca.cross(op[j], F[j]))
+            arm = float(model.armature[jt.idx_v])
+            tau.append(t + arm * a[jt.idx_v] if arm != 0.0 else t)  # the rotor's, as rnea's
         return ca.vertcat(*tau)
 
     def joint_torques_fn(self) -> ca.Function:

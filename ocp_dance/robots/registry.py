@@ -503,7 +503,13 @@ def _vector(v: Any, source: object, key: str, n: int) -> np.ndarray:
 # Building a Robot from its TOML
 # --------------------------------------------------------------------------------------------
 
-TOP_KEYS = {"name", "urdf", "srdf", "feet", "joints", "standing", "execution", "upper_body_map", "contact", "sim"}
+TOP_KEYS = {"name", "urdf", "srdf", "feet", "joints", "standing", "execution", "upper_body_map", "contact", "sim",
+            "actuators"}
+
+#: [kg m^2] reflected rotor inertia of a joint the robot TOML gives no data for
+#: (``[actuators].armature_default``): the order of a small geared servo's, and the constant the
+#: simulator used for every joint before the robot TOML carried it.
+DEFAULT_ARMATURE = 0.01
 
 
 def _build(path: Path, text: str | None = None) -> Robot:
@@ -533,6 +539,7 @@ def _build(path: Path, text: str | None = None) -> Robot:
 
     joint_names = list(model.names)[2:]
     frame_names = [f.name for f in model.frames]
+    model.armature[:] = _armature(raw, model, joint_names, srdf_path, src)
 
     def joint_id(jname: str, key: str) -> int:
         if not model.existJointName(jname) or jname not in joint_names:
@@ -739,6 +746,56 @@ def _build(path: Path, text: str | None = None) -> Robot:
         mass=float(pin.computeTotalMass(model)), knee_straight=knee_straight, knee_bend=knee_bend,
         extended_waist_height=z_ext, leg_length=leg_length, foot_y=foot_y, feet_x=feet_x,
     )
+
+
+def _armature(raw: Mapping[str, Any], model: pin.Model, joint_names: list[str], srdf_path: Path | None,
+              src: object) -> np.ndarray:
+    """(nv,) [kg m^2] the joints' armature (reflected rotor inertia, ``rotor inertia x gear
+    ratio^2``) from the ``[actuators]`` table, for ``model.armature``: Pinocchio's inverse and
+    forward dynamics, the OCP's twin and the simulator's joints all read it from there.
+
+    ``armature`` (table joint -> value) overrides ``armature_from_srdf = true`` (the SRDF's
+    ``<rotor_params>``, read by :func:`pinocchio.loadRotorParameters`), which overrides
+    ``armature_default`` (default :data:`DEFAULT_ARMATURE`). The root has none.
+    """
+    t = _table(raw.get("actuators", {}), src, "actuators")
+    _no_unknown(t, {"armature", "armature_from_srdf", "armature_default"}, src, "actuators")
+    default = _number(t.get("armature_default", DEFAULT_ARMATURE), src, "actuators.armature_default")
+    if not (default >= 0.0 and math.isfinite(default)):
+        raise RobotConfigError(src, "actuators.armature_default", f"expected a finite value >= 0 [kg m^2], got {default}")
+    arm = np.zeros(model.nv)
+    idx = {n: model.joints[model.getJointId(n)].idx_v for n in joint_names}
+    for n in joint_names:
+        arm[idx[n]] = default
+    from_srdf = t.get("armature_from_srdf", False)
+    if not isinstance(from_srdf, bool):
+        raise RobotConfigError(src, "actuators.armature_from_srdf", f"expected true or false, got {from_srdf!r}")
+    if from_srdf:
+        if srdf_path is None:
+            raise RobotConfigError(src, "actuators.armature_from_srdf", "needs an srdf file (key srdf)")
+        rot = model.copy()
+        rot.rotorInertia[:] = 0.0
+        try:
+            pin.loadRotorParameters(rot, str(srdf_path), False)
+        except Exception as e:  # noqa: BLE001 - Pinocchio raises bare RuntimeError
+            raise RobotConfigError(src, "actuators.armature_from_srdf",
+                                   f"cannot read <rotor_params> of {srdf_path}: {str(e).splitlines()[0]}") from None
+        reflected = np.asarray(rot.rotorInertia) * np.asarray(rot.rotorGearRatio) ** 2
+        listed = [n for n in joint_names if rot.rotorInertia[idx[n]] > 0.0]
+        if not listed:
+            raise RobotConfigError(src, "actuators.armature_from_srdf", f"{srdf_path} has no <rotor_params> joint")
+        for n in listed:
+            arm[idx[n]] = reflected[idx[n]]
+    per = _table(t.get("armature", {}), src, "actuators.armature")
+    for n, v in per.items():
+        if n not in idx:
+            shown = ", ".join(joint_names[:40]) + (" ..." if len(joint_names) > 40 else "")
+            raise RobotConfigError(src, f"actuators.armature.{n}", f"not a joint of the URDF; joints: {shown}")
+        x = _number(v, src, f"actuators.armature.{n}")
+        if not (x >= 0.0 and math.isfinite(x)):
+            raise RobotConfigError(src, f"actuators.armature.{n}", f"expected a finite value >= 0 [kg m^2], got {x}")
+        arm[idx[n]] = x
+    return arm
 
 
 def _resolve(p: str, config: Path) -> Path:

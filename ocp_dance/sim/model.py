@@ -191,7 +191,8 @@ def build_model(robot, timestep: float | None = None, kp: np.ndarray | None = No
         else:
             lo, hi = float(pm.lowerPositionLimit[jm.idx_q]), float(pm.upperPositionLimit[jm.idx_q])
             body.add_joint(name=pm.names[j], type=mujoco.mjtJoint.mjJNT_HINGE, axis=_hinge_axis(jm).tolist(),
-                           range=[lo, hi], limited=mujoco.mjtLimited.mjLIMITED_TRUE, armature=0.01, damping=0.1)
+                           range=[lo, hi], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                           armature=float(pm.armature[jm.idx_v]), damping=0.1)
             names.append(pm.names[j])
             carried = subtree[j] + (total if pm.names[j] in legs else 0.0)
             gains.append(params.servo_gains(carried))
