@@ -28,7 +28,7 @@ def _say(msg: str) -> None:
 # ------------------------------------------------------------------ captures
 def _load_capture_args(args):
     from .mocap import load_capture
-    from .mocap.synth import synthesize
+    from .synth import synthesize
 
     if args.capture == "synthetic" or str(args.capture).startswith("synthetic:"):
         seed = int(str(args.capture).split(":")[1]) if ":" in str(args.capture) else 1
@@ -106,7 +106,7 @@ def cmd_recognize(args) -> int:
 
 
 def cmd_synth(args) -> int:
-    from .mocap.synth import write_synthetic
+    from .synth import write_synthetic
 
     t = time.perf_counter()
     paths = write_synthetic(args.out, seed=args.seed)
@@ -278,7 +278,7 @@ def cmd_demo(args) -> int:
     import dataclasses
 
     from .compare import N_STAGES, Stages, run_compare, summary_lines, window_truth
-    from .mocap.synth import write_synthetic
+    from .synth import write_synthetic
     from .tasks.compare import compare_to_truth
     from .tasks.model import TaskSequence
 

@@ -146,7 +146,7 @@ def dancer_paths(prep) -> dict:
 def reference_paths(prep, t: np.ndarray) -> tuple[dict, dict]:
     """The task model's reference (the paper's task processors, §5.3, on ``prep.tasks``) on ``t``,
     as :func:`motion_paths`, and the STEPs' landing positions ``{"left": (K, 2), "right": (K, 2)}``."""
-    from .baseline.processors import compose, support_phases, task_trajectories
+    from .tasks.processors import compose, support_phases, task_trajectories
 
     tr = task_trajectories(prep.tasks, prep.robot.execution, t)
     ref = {"t": t, "left": tr.sole_pos["left"], "right": tr.sole_pos["right"],
@@ -291,7 +291,7 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
     st("figures: zmp.png, trajectories.png, timeline.png")
     t0 = time.perf_counter()
     if truth is None and prob.capture == "synthetic":
-        from .mocap.synth import synthesize
+        from .synth import synthesize
 
         truth = synthesize(seed=prob.seed)[1]
     files = write_figures(out, prep, runs, sims, truth=window_truth(truth, prob.start_s, prob.end_s))

@@ -79,7 +79,7 @@ class Prepared:
 def load_problem_capture(problem: Problem) -> tuple[Capture, TaskSequence | None]:
     """The problem's capture (synthetic or file), windowed to start_s/end_s."""
     from .mocap import load_capture
-    from .mocap.synth import synthesize
+    from .synth import synthesize
 
     truth = None
     if problem.capture == "synthetic":

@@ -360,7 +360,7 @@ def refined_tasks(tasks, res):
 
     import numpy as np
 
-    from .baseline.processors import relative
+    from .tasks.processors import relative
 
     out = copy.deepcopy(tasks)
     knots = res.t

@@ -108,9 +108,9 @@ def _sign(foot: str) -> float:
 
 def _waist_yaws(seq: TaskSequence) -> list[tuple[float, float]]:
     """Per STEP (time order): (support yaw, waist yaw at t0) in the world [rad], as the task
-    processors chain them (:func:`ocp_dance.baseline.processors.task_trajectories`: the
+    processors chain them (:func:`ocp_dance.tasks.processors.task_trajectories`: the
     initial waist yaw is the feet's mean yaw, each STEP ends at ``psi_f`` on Sigma_s)."""
-    from .baseline.processors import support_phases
+    from .tasks.processors import support_phases
 
     L, R = seq.initial["left_sole"], seq.initial["right_sole"]
     psi = _circmean2(float(L[2]), float(R[2]))

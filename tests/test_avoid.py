@@ -149,7 +149,7 @@ def test_nominal_body_is_the_task_motion_and_moves_the_arms_off_a_swinging_thigh
     forward-swinging thigh is not is found (and abducted) only against the nominal legs."""
     import pinocchio as pin
 
-    from ocp_dance.baseline.processors import task_trajectories
+    from ocp_dance.tasks.processors import task_trajectories
 
     seq, t, Q, u = forward_step_with_hand_before_thigh(robot)
     tt = task_trajectories(seq, robot.execution, t)

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from ocp_dance.mocap.synth import synthesize
+from ocp_dance.synth import synthesize
 from ocp_dance.tasks.compare import compare_to_truth
 from ocp_dance.tasks.recognize import recognize
 

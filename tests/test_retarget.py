@@ -8,7 +8,7 @@ import pytest
 from ocp_dance.mocap import load_capture
 from ocp_dance.mocap.capture import Capture
 from ocp_dance.mocap.markers import MarkerMap
-from ocp_dance.mocap.synth import synthesize
+from ocp_dance.synth import synthesize
 from ocp_dance.retarget import dancer_angles, limit_range, limit_velocity, retarget_upper_body
 from ocp_dance.robots.registry import load_robot
 

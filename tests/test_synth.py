@@ -1,4 +1,4 @@
-"""The synthetic dancer (ocp_dance.mocap.synth): determinism, choreography, physics, truth, files."""
+"""The synthetic dancer (ocp_dance.synth): determinism, choreography, physics, truth, files."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ocp_dance.mocap.synth import (
+from ocp_dance.synth import (
     NOISE_SIGMA,
     foot_reference,
     generate,
@@ -15,7 +15,7 @@ from ocp_dance.mocap.synth import (
     waist_signals,
     write_synthetic,
 )
-from ocp_dance.mocap.synth_body import HumanBody
+from ocp_dance.synth.body import HumanBody
 from ocp_dance.tasks.model import TaskSequence
 
 PIG = ["LFHD", "RFHD", "LBHD", "RBHD", "C7", "T10", "CLAV", "STRN", "RBAK", "LASI", "RASI", "LPSI", "RPSI"]

@@ -15,7 +15,7 @@ Decisions where the paper is silent:
   without one (first or last task, or next to another STAND or to a gap) uses p_c in its
   place: eq. 11 from p_c, to p_c, or (neither) the constant p_c. This keeps the ZMP
   continuous across consecutive double-support phases.
-* Gaps between tasks are implicit STANDs (see :func:`~ocp_dance.baseline.processors.support_phases`).
+* Gaps between tasks are implicit STANDs (see :func:`~ocp_dance.tasks.processors.support_phases`).
 * A STAND shorter than 3 t_z uses t_z' = (tf - t0) / 3 so that the knot times increase.
 * Before the first / after the last task the ZMP holds its end value.
 * Positions are those of the STAND's own feet; a sole centre is the foot reference point
@@ -30,7 +30,7 @@ import numpy as np
 
 from ..interp import fn
 from ..tasks.model import FEET, TaskSequence
-from .processors import SupportPhase, TaskTrajectories, support_phases, task_trajectories
+from ..tasks.processors import SupportPhase, TaskTrajectories, support_phases, task_trajectories
 
 
 def stand_knots(t0: float, tf: float, p0, pf, pc, same_foot: bool, params) -> list[tuple]:

@@ -56,7 +56,7 @@ from ..tasks.model import MidPoint, Step, TaskSequence
 from ..util import true_runs
 from ..zmp import multibody_zmp
 from .desired_zmp import desired_zmp
-from .processors import relative, task_trajectories, wrap
+from ..tasks.processors import relative, task_trajectories, wrap
 from .zmp_filter import DIVERGE_FACTOR, DIVERGE_MIN, compensate
 
 SIDES = ("left", "right")
@@ -420,7 +420,7 @@ class Refiner:
 
 def _starts(seq: TaskSequence) -> dict[int, np.ndarray]:
     """Swing foot start pose on Sigma_s (x, y, yaw) of every STEP, by task index."""
-    from .processors import support_phases
+    from ..tasks.processors import support_phases
 
     phases = support_phases(seq)
     out = {}

@@ -3,7 +3,7 @@
 A problem fixes the robot, the task sequence (robot space, seconds), a time window, the knot
 grid (a knot at every task boundary inside the window: t0, tf and the mid-point t1 of every
 STEP), the references sampled at the knots (from the paper's task processors,
-:func:`ocp_dance.baseline.processors.task_trajectories`), the named cost weights with their
+:func:`ocp_dance.tasks.processors.task_trajectories`), the named cost weights with their
 units, the margins and the solver name/options. :func:`make_problem` builds one;
 :func:`ocp_dance.ocp.transcription.transcribe` turns it into an NLP and
 :func:`ocp_dance.ocp.solve.solve` solves it.
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ..baseline.processors import task_trajectories
+from ..tasks.processors import task_trajectories
 from ..errors import OcpDanceError
 from ..tasks.model import FEET, Stand, Step, TaskSequence
 

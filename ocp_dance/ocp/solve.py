@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from ..baseline.processors import task_trajectories
+from ..tasks.processors import task_trajectories
 from ..errors import OcpDanceError
 from ..motion import Motion
 from .problem import DanceProblem, _rpy_to_rot

@@ -23,8 +23,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..interp import Fn
-from .synth_body import HumanBody
-from .synth_plan import FootPose, Plan
+from .body import HumanBody
+from .plan import FootPose, Plan
 
 PITCH_PER_LIFT = 2.0  # [rad/m] toes-down pitch of a normal swing foot per metre of lift
 

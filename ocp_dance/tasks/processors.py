@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..interp import fn
-from ..tasks.model import FEET, Stand, Step, TaskSequence
+from .model import FEET, Stand, Step, TaskSequence
 
 _N_SEARCH = 2001  # samples of the crossing searches on (t1, tf)
 #: [s] tolerance of the task boundaries in the contact state (grid times are a few ulp off)

@@ -2,7 +2,7 @@
 
 ``synthesize(seed)`` returns a 35 s, 120 Hz marker capture (Vicon Plug-in Gait names, metres,
 z up, floor z = 0) of example-robot-data's ``human`` model dancing four repetitions of a
-folk-dance-like pattern (:mod:`.synth_plan`), and its ground-truth task sequence
+folk-dance-like pattern (:mod:`.plan`), and its ground-truth task sequence
 (``ocp-dance/tasks@1``) measured on the noise-free markers with the recognizer's
 conventions:
 
@@ -31,11 +31,11 @@ import numpy as np
 import pinocchio as pin
 
 from ..tasks.model import MidPoint, Squat, Stand, Step, TaskSequence
-from .c3d import write_c3d
-from .capture import Capture
-from .synth_body import HumanBody, PELVIS_MARKERS, HEEL_UP, TOE_UP
-from .synth_motion import Motion, generate_motion
-from .synth_plan import Plan, build_plan
+from ..mocap.c3d import write_c3d
+from ..mocap.capture import Capture
+from .body import HumanBody, PELVIS_MARKERS, HEEL_UP, TOE_UP
+from .motion import Motion, generate_motion
+from .plan import Plan, build_plan
 from ..util import wrap_angle
 
 NOISE_SIGMA = 0.001  # [m]
@@ -186,7 +186,7 @@ def generate(seed: int = 1, duration_s: float = 35.0, rate_hz: float = 120.0) ->
         points[nm][a:a + k] = np.nan
     source = f"synthetic seed={seed}"
     notes = [
-        f"synthetic dancer (ocp_dance.mocap.synth v{GENERATOR_VERSION}), seed={seed}: example-robot-data 'human' model, "
+        f"synthetic dancer (ocp_dance.synth v{GENERATOR_VERSION}), seed={seed}: example-robot-data 'human' model, "
         f"{plan.n_reps} repetitions of a 13-beat pattern at {plan.beat:.3f} s/beat, Plug-in Gait markers",
         f"Gaussian noise sigma = {NOISE_SIGMA * 1000:.1f} mm on every coordinate",
         f"{len(gaps)} gaps marked NaN: " + ", ".join(f"{nm} frames {a}-{a + k - 1}" for nm, a, k in gaps),
