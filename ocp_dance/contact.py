@@ -48,7 +48,14 @@ class ContactModel:
         yaw_radius_m: [m] ``r_yaw`` for ``yaw_model = "radius"`` (ignored otherwise).
         mujoco_grid: (nx, ny) point contacts per sole in MuJoCo, on a grid that spans the
             whole sole (its corners included, so the centre of pressure can reach its edges).
-        solref: MuJoCo ``solref`` of the floor contact (time constant [s], damping ratio [-]).
+        solref: MuJoCo ``solref`` of the floor contact (time constant [s], damping ratio [-]):
+            (0.01, 1.0). MuJoCo's default time constant, 0.02 s, is a generic soft contact; a
+            rubber sole under a 30-100 kg robot (stiffness of order 1e6 N/m) has
+            ``sqrt(m / k)`` of 5-10 ms. At 0.02 s a loaded sole rocked on its edges
+            (cmu_walk's left sole: 15 point contacts down to 2 and back every 50-60 ms, each
+            re-impact sliding it at up to 0.1 m/s) and the support slips were 1.5-2 times
+            larger (``README.md``). It must be at least twice the simulator's time step
+            (checked when the MuJoCo model is built).
         solimp: MuJoCo ``solimp`` (d0, dwidth, width [m], midpoint, power).
         cone: MuJoCo friction cone, one of :data:`CONE_TYPES`.
 
@@ -66,7 +73,7 @@ class ContactModel:
     yaw_model: str = "uniform_pressure"
     yaw_radius_m: float | None = None
     mujoco_grid: tuple[int, int] = (5, 3)
-    solref: tuple[float, float] = (0.02, 1.0)
+    solref: tuple[float, float] = (0.01, 1.0)
     solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
     cone: str = "pyramidal"
 
@@ -170,6 +177,15 @@ class ContactModel:
         if kw.get("yaw_model") == "radius" and kw.get("yaw_radius_m") is None:
             raise InputError(source, f"{where}.yaw_radius_m", 'missing: yaw_model = "radius" needs it (a number > 0 [m])')
         return cls(**kw)
+
+    def check_timestep(self, timestep_s: float, source: object) -> None:
+        """Raise :class:`InputError` on ``contact.solref`` if its time constant is below twice
+        the simulator's step ``timestep_s`` [s], where MuJoCo would silently clamp it (the floor
+        would then not be this contact model)."""
+        if self.solref[0] < 2.0 * float(timestep_s):
+            raise InputError(source, "contact.solref",
+                             f"time constant {self.solref[0]:g} s is below 2 x sim.timestep_s "
+                             f"({2.0 * float(timestep_s):g} s), where MuJoCo clamps it")
 
     def check_same(self, other: "ContactModel", source: object, what: str) -> None:
         """Raise :class:`ContactMismatch` naming the first differing key, unless equal."""

@@ -141,6 +141,8 @@ def prepare(problem: Problem, progress=None) -> Prepared:
 
         robot = dataclasses.replace(robot, sim=SimParams.from_table(problem.tables["sim"], problem.path, "sim",
                                                                     base=robot.sim))
+    if problem.tables.get("contact") or problem.tables.get("sim"):
+        robot.contact.check_timestep(robot.sim.timestep_s, problem.path)
     timings["robot_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -192,6 +192,7 @@ def test_missing_frame_lists_frames(tmp_path):
          "actuators.armature_default"),  # negative
         ("armature_from_srdf = true", 'armature_from_srdf = "yes"', "actuators.armature_from_srdf"),
         ("armature_from_srdf = true", "armature_from_srdf = true\nrotor = 1", "actuators.rotor"),
+        ("[feet.left]", "[contact]\nsolref = [0.0015, 1.0]\n\n[feet.left]", "contact.solref"),  # < 2 sim steps
     ],
 )
 def test_bad_toml_names_key(tmp_path, old, new, key):

@@ -570,6 +570,7 @@ def _build(path: Path, text: str | None = None) -> Robot:
         contact = ContactModel.from_table(_table(raw.get("contact", {}), src, "contact"), src, "contact",
                                           base=ContactModel(sole_size=tuple(sole_size)))
         sim = SimParams.from_table(_table(raw.get("sim", {}), src, "sim"), src, "sim")
+        contact.check_timestep(sim.timestep_s, src)
     except InputError as e:
         raise RobotConfigError(src, e.field, e.expected) from None
 

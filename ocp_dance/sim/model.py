@@ -163,6 +163,7 @@ def build_model(robot, timestep: float | None = None, kp: np.ndarray | None = No
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.noslip_iterations = int(params.noslip_iterations)
     cm = robot.contact if contact is None else contact
+    cm.check_timestep(spec.option.timestep, robot.config_path)
 
     bodies = {0: spec.worldbody}
     total = float(sum(pm.inertias[j].mass for j in range(pm.njoints)))
