@@ -55,7 +55,8 @@ class ContactModel:
             (cmu_walk's left sole: 15 point contacts down to 2 and back every 50-60 ms, each
             re-impact sliding it at up to 0.1 m/s) and the support slips were 1.5-2 times
             larger (``README.md``). It must be at least twice the simulator's time step
-            (checked when the MuJoCo model is built).
+            (:meth:`check_timestep`: when a robot or a problem's overrides are loaded, and when
+            the MuJoCo model is built).
         solimp: MuJoCo ``solimp`` (d0, dwidth, width [m], midpoint, power).
         cone: MuJoCo friction cone, one of :data:`CONE_TYPES`.
 

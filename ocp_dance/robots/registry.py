@@ -543,8 +543,7 @@ def _build(path: Path, text: str | None = None) -> Robot:
 
     def joint_id(jname: str, key: str) -> int:
         if not model.existJointName(jname) or jname not in joint_names:
-            shown = ", ".join(joint_names[:40]) + (" ..." if len(joint_names) > 40 else "")
-            raise RobotConfigError(src, key, f"joint {jname!r} not in the URDF; joints: {shown}")
+            raise RobotConfigError(src, key, f"joint {jname!r} not in the URDF; joints: {_shown(joint_names)}")
         jid = model.getJointId(jname)
         if model.joints[jid].nq != 1 or model.joints[jid].nv != 1:
             raise RobotConfigError(src, key, f"joint {jname!r} is not a one-dof joint")
@@ -761,9 +760,7 @@ def _armature(raw: Mapping[str, Any], model: pin.Model, joint_names: list[str], 
     """
     t = _table(raw.get("actuators", {}), src, "actuators")
     _no_unknown(t, {"armature", "armature_from_srdf", "armature_default"}, src, "actuators")
-    default = _number(t.get("armature_default", DEFAULT_ARMATURE), src, "actuators.armature_default")
-    if not (default >= 0.0 and math.isfinite(default)):
-        raise RobotConfigError(src, "actuators.armature_default", f"expected a finite value >= 0 [kg m^2], got {default}")
+    default = _inertia(t.get("armature_default", DEFAULT_ARMATURE), src, "actuators.armature_default")
     arm = np.zeros(model.nv)
     idx = {n: model.joints[model.getJointId(n)].idx_v for n in joint_names}
     for n in joint_names:
@@ -790,13 +787,22 @@ def _armature(raw: Mapping[str, Any], model: pin.Model, joint_names: list[str], 
     per = _table(t.get("armature", {}), src, "actuators.armature")
     for n, v in per.items():
         if n not in idx:
-            shown = ", ".join(joint_names[:40]) + (" ..." if len(joint_names) > 40 else "")
-            raise RobotConfigError(src, f"actuators.armature.{n}", f"not a joint of the URDF; joints: {shown}")
-        x = _number(v, src, f"actuators.armature.{n}")
-        if not (x >= 0.0 and math.isfinite(x)):
-            raise RobotConfigError(src, f"actuators.armature.{n}", f"expected a finite value >= 0 [kg m^2], got {x}")
-        arm[idx[n]] = x
+            raise RobotConfigError(src, f"actuators.armature.{n}", f"not a joint of the URDF; joints: {_shown(joint_names)}")
+        arm[idx[n]] = _inertia(v, src, f"actuators.armature.{n}")
     return arm
+
+
+def _inertia(v: Any, source: object, key: str) -> float:
+    """A finite inertia >= 0 [kg m^2] of the TOML, else a one-line error naming ``key``."""
+    x = _number(v, source, key)
+    if not (x >= 0.0 and math.isfinite(x)):
+        raise RobotConfigError(source, key, f"expected a finite value >= 0 [kg m^2], got {x}")
+    return x
+
+
+def _shown(joint_names: list[str]) -> str:
+    """The URDF's joints for an error message (the first 40)."""
+    return ", ".join(joint_names[:40]) + (" ..." if len(joint_names) > 40 else "")
 
 
 def _resolve(p: str, config: Path) -> Path:
