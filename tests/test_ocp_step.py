@@ -567,3 +567,77 @@ def test_squat_reaches_the_dancers_depth(talos):
     m = to_motion(r, dt=0.005)
     ev = evaluate(m, tasks, talos, collision_stride=20).metrics
     assert ev["squat_depth_err_max_m"] <= 0.002, ev["squats"]
+
+
+def test_vertical_load_bounds_the_centre_of_mass_acceleration(talos):
+    """A 7 cm SQUAT down in 0.4 s: without the bound its plan accelerates the centre of mass by
+    0.14 g; with ``margins.vertical_load`` 0.1 the soles' total normal force stays within
+    1 +- 0.1 m g (group ``vertical_load``, active here), the squat still reaches its depth (the
+    descent starts earlier and goes on after t1), and the dense
+    Motion's centre of mass, by Pinocchio on its configurations (finite differences), accelerates
+    vertically by no more than that (plus the interpolant's bulge between the knots)."""
+    from ocp_dance.tasks.model import Squat
+
+    fy = talos.foot_y
+    tasks = TaskSequence("fast squat", 200, [Stand(0.0, 2.0), Squat(0.5, 0.9, 1.4, 0.07)],
+                         {"left_sole": [0.0, fy, 0.0], "right_sole": [0.0, -fy, 0.0],
+                          "waist_height": talos.execution.h_w})
+    p = make_problem(talos, tasks, window=(0.0, 2.0), dt_ocp=0.04, margins=Margins(vertical_load=0.1))
+    r = solve(p)
+    assert r.success, r.summary()
+    assert "vertical_load" in r.nlp.g_groups and r.violations["vertical_load"] < 1e-6
+    mg = pin.computeTotalMass(talos.model) * 9.81
+    F = r.forces[..., 2].sum(axis=(1, 2)) / mg  # (K,) [m g]
+    assert np.all(np.abs(F - 1.0) <= 0.1 + 1e-6)
+    assert np.abs(F - 1.0).max() > 0.099  # the bound is what shapes this squat
+    m = to_motion(r, dt=0.005)
+    data = talos.model.createData()
+    zc = np.array([pin.centerOfMass(talos.model, data, q)[2] for q in m.q])
+    acc = np.diff(zc, 2) / m.dt ** 2 / 9.81
+    assert np.abs(acc).max() <= 0.1 + 0.03, np.abs(acc).max()
+    ev = evaluate(m, tasks, talos, collision_stride=20).metrics
+    # margins.squat_depth (5 mm) holds at the nearest knots; the descent is still under way at t0, t1
+    assert ev["squat_depth_err_max_m"] <= 0.008, ev["squats"]
+
+
+def test_swing_cost_follows_the_landing_where_it_is_moved(talos):
+    """The swing cost's reference is the dancer's path shifted by ``w`` times the landing pose's
+    offset from the dancer's landing, ``w`` the path's progress from the lift-off (0) to the
+    landing (1) (:func:`swing_progress`): at a swing knot with the landing variable moved by
+    ``delta``, the ``swing_position`` cost is ``|p_sole - p_ref - w delta|^2`` (scaled by its
+    weight), the sole centre ``p_sole`` by Pinocchio's forward kinematics."""
+    from ocp_dance.ocp.transcription import COST_TERMS, swing_progress
+
+    P = make_problem(talos, one_step(talos, 0.2), window=(0.0, 2.0), dt_ocp=0.04)
+    w = swing_progress(P.refs)
+    step = P.tasks.steps[0]
+    swing = (P.knots > step.t0 + 1e-9) & (P.knots < step.tf - 1e-9)
+    assert np.all(w[1] == 0) and np.all(w[0, ~swing] == 0)
+    assert np.all(np.diff(w[0, swing]) >= -1e-12) and 0 < w[0, swing][0] < 0.2 and w[0, swing][-1] > 0.8
+    nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)
+    model, data = nlp.twin.model, nlp.twin.model.createData()
+    k = int(np.argmin(np.abs(P.knots - 0.9)))
+    assert swing[k] and 0.2 < w[0, k] < 0.8
+    z0 = nlp.x0.reshape(P.n_knots, -1)[k].copy()
+    ssl = nlp.x_blocks["s"][0]
+    rng = np.random.default_rng(3)
+    dsl = nlp.x_blocks["dq"][0]
+    z0[dsl] += 0.02 * rng.standard_normal(dsl.stop - dsl.start)
+    sref = P.refs.stance[k].reshape(-1)
+    fid = model.getFrameId(talos.sole_frames[0])
+    j = COST_TERMS.index("swing_position")
+
+    def cost_and_expected(delta):
+        z = z0.copy()
+        z[ssl] = sref + np.concatenate([delta, np.zeros(3)])
+        c = float(np.asarray(nlp.functions["knot"](z=z, par=nlp.par[:, k])["cost_terms"]).ravel()[j])
+        q, _, _ = knot_state(nlp, z, k)
+        pin.framesForwardKinematics(model, data, q)
+        pc = (data.oMf[fid] * pin.SE3(np.eye(3), np.asarray(talos.sole_offsets[0]))).translation
+        r = pc - P.refs.sole_pos[0][k] - w[0, k] * np.array([delta[0], delta[1], 0.0])
+        return c, float(r @ r)
+
+    c0, e0 = cost_and_expected(np.zeros(3))
+    c1, e1 = cost_and_expected(np.array([0.04, -0.03, 0.0]))
+    assert e0 > 1e-6 and abs(e1 - e0) > 0.1 * e0  # the shift changes the cost
+    assert c1 / c0 == pytest.approx(e1 / e0, rel=1e-6)
