@@ -130,13 +130,6 @@ class Margins:
             floor skids under the few newtons the other leg's servo pushes on it (G1's plan had
             held 1-4 % of the weight on its left foot for half a second of a squat; executed, that
             foot slid 13.7 mm at 0.12 m g). 0 removes the lower bounds.
-        vertical_load: [m g] at every knot the soles' total normal force stays within
-            ``1 +- vertical_load`` of the body weight, i.e. the centre of mass accelerates vertically
-            by at most that many g: the servos follow a fast rise and fall of the waist late, and the
-            support's load swings further than planned (mct_dance's plan raised the waist 57 mm and
-            brought it down within a second, its support load falling from 1.29 to 0.51 m g in
-            40 ms; executed, that sole's load fell to zero and it skidded 9 mm). ``inf`` removes
-            the rows.
         squat_depth: [m] the root drops from each SQUAT's t0 to its t1 by the reference waist's
             drop (the task model's: the dancer's scaled depth d1) within this: as a cost alone
             the squat came out 23 mm short on the Charleston (47 of 66 mm). ``inf`` removes the
@@ -161,7 +154,6 @@ class Margins:
     load_ramp_s: float = 0.2
     load_ramp_max: float = 1.5
     load_min: float = 0.2
-    vertical_load: float = 0.3
     squat_depth: float = 0.005
     torque: float = 0.15
 

@@ -98,8 +98,6 @@ GROUPS = {
     "load_ramp": "a foot's normal force at most load_ramp_max m g, and in double support at least load_min m g, "
                  "times the fraction of min(load_ramp_s, the double support) elapsed since its force-free landing "
                  "knot / left until its force-free lift-off knot (capped at 1) [m g]",
-    "vertical_load": "both soles' total normal force within 1 +- margins.vertical_load m g at every knot "
-                     "(the centre of mass's vertical acceleration within that many g) [m g]",
     "squat_depth": "root drop from each SQUAT's t0 to its t1 (nearest knots) within margins.squat_depth of the "
                    "reference waist's drop there [m]",
     "landing_approach": "at the last swing knot before a landing, the sole within margins.approach_xy [m] and "
@@ -401,7 +399,6 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     setp("masks", np.vstack([~contact[:, 0], ~contact[:, 1], fcontact[:, 0], fcontact[:, 1],
                              land_mask[:, 0], land_mask[:, 1]]).astype(float))
     setp("sref", refs.stance.reshape(K, 6).T)
-    setp("wland", swing_progress(refs))
     setp("vd", refs.driven_v.T)
     setp("ad", refs.driven_a.T)
     PAR_DM = ca.DM(PAR)
@@ -526,13 +523,6 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
             ramp_ub.append(hi_)
     if ramp_rows:
         add("load_ramp", ca.vertcat(*ramp_rows), np.array(ramp_lb), np.array(ramp_ub))
-    # vertical load: the whole weight's normal force within 1 +- vertical_load m g (not at a
-    # window's first knot, whose acceleration the previous window fixed)
-    if math.isfinite(M.vertical_load):
-        kv = [k for k in range(K) if fcontact[k].any() and not (k == 0 and P.initial is not None)]
-        if kv:
-            add("vertical_load", ca.vertcat(*[ca.sum1(Xs[fr0:fr0 + 32, k]) for k in kv]),
-                1.0 - M.vertical_load, 1.0 + M.vertical_load)
     # squat depth: the root drops from a SQUAT's t0 to its t1 by the reference's drop (the task
     # model's, eq. 5: the dancer's scaled d1), within margins.squat_depth, at the nearest knots
     # (the waist is at rest there in the reference, so a knot 20 ms off changes the drop by
@@ -797,44 +787,6 @@ def _map(f: ca.Function, n: int) -> ca.Function:
     return f.map(n, "thread", nt) if nt > 1 else f.map(n)
 
 
-def swing_progress(refs, min_move: float = 0.01, min_turn: float = 0.05) -> np.ndarray:
-    """(2, K) [-] per foot and knot, how far the reference swing path has come from its lift-off
-    to its landing (0 at the lift-off knot, 1 at the landing knot, 0 where the foot stands): the
-    projection of the reference sole centre on the line from lift-off to landing, clipped to
-    [0, 1]; for a step that moves less than ``min_move`` [m] the yaw's progress, and for one that
-    turns less than ``min_turn`` [rad] too, the fraction of the swing's time. The swing cost
-    follows the reference shifted by this fraction of the landing pose's offset from the
-    dancer's, so a foot whose landing the OCP moved does not first head for the dancer's
-    landing (mct_dance's right foot, its landing moved 71 mm, went 4 cm out towards it and came
-    back within 0.28 s, its sole at 4 g, and the support sole slid 9 mm)."""
-    K = len(refs.t)
-    out = np.zeros((2, K))
-    for i in range(2):
-        c = np.asarray(refs.contact[:, i], bool)
-        k = 0
-        while k < K:
-            if c[k]:
-                k += 1
-                continue
-            a = k
-            while k < K and not c[k]:
-                k += 1
-            k0, k1 = a - 1, k  # the lift-off and landing knots
-            if k0 < 0 or k1 >= K:  # a swing cut by the window (windows join in double support)
-                continue
-            p = refs.sole_pos[i][:, :2]
-            d = p[k1] - p[k0]
-            yaw = np.unwrap(np.array([np.arctan2(R[1, 0], R[0, 0]) for R in refs.sole_rot[i][k0:k1 + 1]]))
-            if np.hypot(*d) >= min_move:
-                w = (p[a:k] - p[k0]) @ d / float(d @ d)
-            elif abs(yaw[-1] - yaw[0]) >= min_turn:
-                w = (yaw[1:-1] - yaw[0]) / (yaw[-1] - yaw[0])
-            else:
-                w = (refs.t[a:k] - refs.t[k0]) / (refs.t[k1] - refs.t[k0])
-            out[i, a:k] = np.clip(w, 0.0, 1.0)
-    return out
-
-
 def load_ramp_bounds(problem: DanceProblem, fcontact: np.ndarray, i: int) -> list[tuple[int, float, float]]:
     """[(knot, lower, upper) [m g]] bounds of foot ``i``'s normal force (group ``load_ramp``).
 
@@ -968,7 +920,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
     dq, v, a, fs, sp = z[0:nv], z[nv:2 * nv], z[2 * nv:3 * nv], z[3 * nv:3 * nv + 32], z[3 * nv + 32:]
     o_par = {}
     sizes = (("qn", nq_t), ("pref", 6), ("Rref", 18), ("wz", 1), ("wyaw", 1), ("wterm", nterm), ("masks", 6),
-             ("sref", 6), ("wland", 2), ("vd", nd), ("ad", nd))
+             ("sref", 6), ("vd", nd), ("ad", nd))
     o = 0
     for name, n in sizes:
         o_par[name] = (o, o + n)
@@ -1011,13 +963,8 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
         Rs = _rz(s_yaw)
         ps = ca.vertcat(s_xy, 0)
         sole_sup.append(ca.vertcat(pc - ps, _rot_err(Rs, Rf)))
-        # the swing path leads to where the foot lands: the reference (the dancer's path) is
-        # carried along with the landing pose's offset from the dancer's, in proportion to the
-        # path's progress (swing_progress)
-        wl = pp("wland")[i]
-        d_s = sp[3 * i:3 * i + 3] - sref[3 * i:3 * i + 3]
-        Rr = ca.mtimes(_rz(wl * d_s[2]), ca.reshape(Rref[:, i], 3, 3))
-        sole_swing.append(ca.vertcat(pc - pref[:, i] - wl * ca.vertcat(d_s[0], d_s[1], 0), _rot_err(Rr, Rf)))
+        Rr = ca.reshape(Rref[:, i], 3, 3)
+        sole_swing.append(ca.vertcat(pc - pref[:, i], _rot_err(Rr, Rf)))
         sole_z.append(pc[2])
         pe, Re = place(q_eps)
         pce = pe + ca.mtimes(Re, off)
