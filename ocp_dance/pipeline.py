@@ -99,7 +99,7 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     from .robots import load_robot
     from .robots.registry import ExecutionParams, RobotConfigError
     from .ocp.options import ocp_options
-    from .scale import STANCE_WIDTH_MODES, dancer_leg_length, robot_sequence, stance_summary
+    from .scale import STANCE_WIDTH_MODES, dancer_leg_length, robot_sequence, stance_summary, turns_summary
     from .tasks.recognize import recognize
 
     say = progress or (lambda s: None)
@@ -163,6 +163,7 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     timings["stance_width_s"] = time.perf_counter() - t0
     say(f"robot {robot.name}: scale {scale:.3f} (robot leg {robot.leg_length:.3f} m / dancer leg {leg:.3f} m); "
         + stance_summary(stance))
+    say(turns_summary(seq.extra["robot_space"]["turns"]))
 
     t0 = time.perf_counter()
     ub = retarget_upper_body(cap, robot, problem.markers)

@@ -300,6 +300,124 @@ def adapt_stance_width(dancer: TaskSequence, seq: TaskSequence, robot, scale: fl
     return rec
 
 
+# --------------------------------------------------------------------------------------------
+# Turns within the hips' yaw range and speed
+# --------------------------------------------------------------------------------------------
+
+#: [rad] a STEP's feet keep this far inside the hips' yaw ranges (twice the OCP's joint margin)
+TURN_RANGE_MARGIN = 0.02
+#: [-] fraction of the two hip-yaw speed limits a STEP's turn may use at its peak
+TURN_SPEED_FRACTION = 0.9
+#: peak over mean speed of a smooth rest-to-rest turn (the minimum-jerk profile's 15/8)
+SMOOTH_PEAK = 1.875
+#: |z| of the unit joint axis (world, standing) above which a leg joint is the hip yaw
+VERTICAL_AXIS = 0.9
+
+
+def hip_yaws(robot) -> dict | None:
+    """Per side, the leg joint that turns the foot about the vertical (the hip yaw): the leg
+    joint whose axis is nearest to vertical with the legs straight (the model's neutral
+    configuration: in a crouch, a hip yaw after the hip pitch, as on G1, leans with the
+    thigh), if within ``VERTICAL_AXIS``. Returns {side: {"joint", "range": (a, b) [rad] of the foot's yaw on the
+    pelvis it allows (the position limits, signed by the axis), "speed" [rad/s]}} or None
+    (a leg without such a joint)."""
+    import pinocchio as pin
+
+    model = robot.model
+    data = model.createData()
+    pin.computeJointJacobians(model, data, pin.neutral(model))
+    out = {}
+    for side in ("left", "right"):
+        best = None
+        for name in robot.leg_joints[side]:
+            jid = model.getJointId(name)
+            iv, iq = model.joints[jid].idx_v, model.joints[jid].idx_q
+            J = pin.getJointJacobian(model, data, jid, pin.ReferenceFrame.WORLD)
+            w = J[3:, iv]
+            z = float(w[2] / max(np.linalg.norm(w), 1e-12))
+            if best is None or abs(z) > abs(best[1]):
+                best = (name, z, iq, iv)
+        name, z, iq, iv = best
+        if abs(z) < VERTICAL_AXIS:
+            return None
+        lo, hi = float(model.lowerPositionLimit[iq]), float(model.upperPositionLimit[iq])
+        a, b = sorted((math.copysign(1.0, z) * lo, math.copysign(1.0, z) * hi))
+        out[side] = {"joint": name, "range": (a, b), "speed": float(model.velocityLimit[iv])}
+    return out
+
+
+def adapt_turns(seq: TaskSequence, robot) -> dict:
+    """Keep each STEP's turn within what the hips can do, in place.
+
+    With the legs upright, a foot's yaw on the pelvis is its hip-yaw angle, so the swing
+    foot W's yaw on the support foot S's frame Sigma_s is ``q_W - q_S``: it lies in
+    ``[a_W - b_S, b_W - a_S]`` (the :func:`hip_yaws` ranges, less ``TURN_RANGE_MARGIN`` on
+    each side) and changes only while W swings, by at most ``(v_W + v_S) T`` in a swing of
+    duration T, ``TURN_SPEED_FRACTION / SMOOTH_PEAK`` of that for a smooth turn. A dancer's
+    turn beyond either (a pivot of 0.66 rad on Sigma_s after one of -0.36, in 0.46 s, asks
+    the 0.32 rad/s hips of Romeo for 2.2 rad/s) is reduced to the nearest yaw within them,
+    the range yielding to the speed: the mid-point's yaw from the yaw at lift-off over
+    ``t1 - t0``, the landing yaw from the mid-point's (or lift-off's) over the rest. Within
+    the range some waist yaw lets both hips hold the landing; the waist's own yaw ``psi_f``
+    stays a reference (the OCP's cost, inside its joint bounds). The later STEPs keep
+    their turns on their own support feet, so the dance turns less in all by what was taken
+    away. Landing positions are not changed.
+
+    Returns:
+        the record: ``hip_yaw`` (the :func:`hip_yaws` result, or None: no turn adapted),
+        and per adapted STEP in ``steps``: ``step``, ``foot``, ``tf_s``, ``dancer_yaw_rad``,
+        ``yaw_rad`` (landing yaw on Sigma_s), ``dancer_mid_yaw_rad`` / ``mid_yaw_rad`` (or
+        None).
+    """
+    hips = hip_yaws(robot) if hasattr(robot, "model") else None
+    rec = {"hip_yaw": hips, "range_margin_rad": TURN_RANGE_MARGIN, "speed_fraction": TURN_SPEED_FRACTION,
+           "n_steps": len(seq.steps), "steps": []}
+    if hips is None:
+        return rec
+    m = TURN_RANGE_MARGIN
+    yaw = {s: float(seq.initial[f"{s}_sole"][2]) for s in ("left", "right")}
+    for k, st in enumerate(sorted(seq.steps, key=lambda x: x.t0)):
+        W, S = hips[st.foot], hips[st.support]
+        lo = W["range"][0] - S["range"][1] + 2 * m
+        hi = W["range"][1] - S["range"][0] - 2 * m
+        rate = TURN_SPEED_FRACTION * (W["speed"] + S["speed"]) / SMOOTH_PEAK
+
+        def reach(y_from: float, y: float, dt: float) -> float:
+            d = rate * max(dt, 0.0)
+            return float(np.clip(np.clip(y, lo, hi), y_from - d, y_from + d))
+
+        y0 = _wrap(yaw[st.foot] - yaw[st.support])
+        y_prev, t_prev, mid0, mid1 = y0, st.t0, None, None
+        if st.mid is not None:
+            mid0 = y0 + _wrap(st.mid.rpy1[2] - y0)
+            mid1 = reach(y0, mid0, st.mid.t1 - st.t0)
+            y_prev, t_prev = mid1, st.mid.t1
+        yf0 = y_prev + _wrap(st.yaw_f - y_prev)
+        yf = reach(y_prev, yf0, st.tf - t_prev)
+        if abs(yf - yf0) > 1e-9 or (mid0 is not None and abs(mid1 - mid0) > 1e-9):
+            rec["steps"].append({"step": k, "foot": st.foot, "tf_s": st.tf, "dancer_yaw_rad": float(st.yaw_f),
+                                 "yaw_rad": yf, "dancer_mid_yaw_rad": mid0, "mid_yaw_rad": mid1})
+            st.yaw_f = yf
+            if mid1 is not None:
+                st.mid = MidPoint(st.mid.t1, list(st.mid.r1), [st.mid.rpy1[0], st.mid.rpy1[1], mid1])
+        yaw[st.foot] = yaw[st.support] + st.yaw_f
+    return rec
+
+
+def turns_summary(rec: dict) -> str:
+    """One line on an :func:`adapt_turns` record (prepare's summary)."""
+    if rec.get("hip_yaw") is None:
+        return "turns as danced (no hip-yaw joint found in the legs)"
+    h = rec["hip_yaw"]
+    rows = rec["steps"]
+    txt = (f"turns within the hips' yaw (left {math.degrees(h['left']['range'][0]):.0f}..{math.degrees(h['left']['range'][1]):.0f} deg, "
+           f"{h['left']['speed']:.2f} rad/s): ")
+    if not rows:
+        return txt + f"all {rec['n_steps']} STEPs as danced"
+    d = max(abs(r["yaw_rad"] - r["dancer_yaw_rad"]) for r in rows)
+    return txt + f"{len(rows)} of {rec['n_steps']} STEPs reduced (landing yaw by up to {math.degrees(d):.1f} deg)"
+
+
 def stance_summary(rec: dict) -> str:
     """One line on a stance-width record (prepare's summary)."""
     if rec.get("mode") != "robot":
@@ -384,8 +502,10 @@ def robot_sequence(seq: TaskSequence, robot, scale: float, lead_s: float = 1.0, 
     }
     extra = dict(seq.extra)
     res = TaskSequence(seq.source, seq.rate_hz, sorted(out, key=lambda x: x.t0), initial, dict(seq.thresholds), extra)
+    turns = adapt_turns(res, robot)
     stance = {"mode": "scaled"}
     if stance_width == "robot":
         stance = adapt_stance_width(seq, res, robot, scale, collision_margin)
-    extra["robot_space"] = {"robot": robot.name, "scale": scale, "lead_s": lead_s, "stance_width": stance}
+    extra["robot_space"] = {"robot": robot.name, "scale": scale, "lead_s": lead_s, "stance_width": stance,
+                            "turns": turns}
     return res
