@@ -106,6 +106,8 @@ def prepare(problem: Problem, progress=None) -> Prepared:
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     robot = load_robot(problem.robot)
+    for note in robot.model_notes:
+        say(f"note: {note}")
     ex = dict(problem.tables.get("execution", {}))
     scale_override = ex.pop("scale", None)
     lead_s = ex.pop("lead_s", 1.5)

@@ -240,3 +240,30 @@ def test_armature_is_the_robots_rotor_data():
     g1 = load_robot("g1").model
     assert g1.armature[g1.joints[g1.getJointId("left_knee_joint")].idx_v] == pytest.approx(0.025102)
     assert g1.armature[g1.joints[g1.getJointId("left_wrist_yaw_joint")].idx_v] == pytest.approx(0.00425)
+
+
+def test_non_physical_inertia_is_balanced_as_mujoco_does():
+    """A body whose principal moments violate A + B >= C (example-robot-data's Romeo has two)
+    is given their mean, the value MuJoCo's own balanceinertia compiles (checked against
+    MuJoCo); mass and centre of mass are kept, physical bodies are not touched."""
+    import mujoco
+    import numpy as np
+    import pinocchio as pin
+
+    from ocp_dance.robots.registry import balance_inertias
+
+    model = pin.Model(load_robot("talos").model)
+    j = model.getJointId("arm_right_4_joint")
+    bad = np.diag([0.66e-3, 0.68e-3, 6.57e-3])
+    model.inertias[j] = pin.Inertia(0.57, np.array([0.01, 0.0, -0.02]), bad)
+    before = [model.inertias[i].copy() for i in range(model.njoints)]
+    notes = balance_inertias(model)
+    assert len(notes) == 1 and "arm_right_4_joint" in notes[0] and "A + B >= C" in notes[0]
+    ev = np.linalg.eigvalsh(model.inertias[j].inertia)
+    spec = mujoco.MjSpec()
+    spec.compiler.balanceinertia = True
+    b = spec.worldbody.add_body(name="b", mass=0.57, explicitinertial=True, inertia=np.diag(bad).tolist())
+    b.add_geom(size=[0.01, 0, 0])
+    assert np.allclose(ev, mujoco.MjSpec.compile(spec).body_inertia[1], rtol=1e-9)
+    assert model.inertias[j].mass == 0.57 and np.allclose(model.inertias[j].lever, [0.01, 0.0, -0.02])
+    assert all(model.inertias[i] == before[i] for i in range(model.njoints) if i != j)

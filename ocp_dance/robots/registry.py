@@ -234,6 +234,8 @@ class Robot:
     sim: SimParams = field(default_factory=SimParams)
     #: the robot TOML's text as loaded (what a Motion carries, :func:`robot_spec`)
     toml_text: str = field(default="", repr=False)
+    #: what the loader changed in the URDF's model (one line each: :func:`balance_inertias`)
+    model_notes: tuple[str, ...] = ()
     _geometry: pin.GeometryModel | None = field(default=None, repr=False)
     _standing: dict[float, np.ndarray] = field(default_factory=dict, repr=False)
     _data: pin.Data | None = field(default=None, repr=False)
@@ -540,6 +542,7 @@ def _build(path: Path, text: str | None = None) -> Robot:
     joint_names = list(model.names)[2:]
     frame_names = [f.name for f in model.frames]
     model.armature[:] = _armature(raw, model, joint_names, srdf_path, src)
+    model_notes = balance_inertias(model, f"{src}: urdf")
 
     def joint_id(jname: str, key: str) -> int:
         if not model.existJointName(jname) or jname not in joint_names:
@@ -745,7 +748,35 @@ def _build(path: Path, text: str | None = None) -> Robot:
         execution=execution, actuated_joints=tuple(joint_names), q_lower=lower, q_upper=upper_lim, v_max=vmax,
         mass=float(pin.computeTotalMass(model)), knee_straight=knee_straight, knee_bend=knee_bend,
         extended_waist_height=z_ext, leg_length=leg_length, foot_y=foot_y, feet_x=feet_x,
+        model_notes=tuple(model_notes),
     )
+
+
+def balance_inertias(model: pin.Model, where: str = "urdf") -> list[str]:
+    """Make every body's rotational inertia physical, in place; one note per body changed.
+
+    A rigid body's principal moments satisfy ``A + B >= C`` (every permutation). A URDF that
+    violates it (example-robot-data's Romeo: RShoulderYaw 0.66, 0.68, 6.57 g m^2, its mirror
+    LShoulderYaw is physical) cannot be simulated (MuJoCo refuses to compile it) and gives
+    the OCP a body no rigid body has. Such a body's three moments are set to their mean about
+    its centre of mass, the rule of MuJoCo's ``balanceinertia``, here in the Pinocchio model
+    so that the OCP, the inverse dynamics and MuJoCo keep one inertia. Mass and centre of
+    mass are kept.
+    """
+    notes = []
+    for j in range(1, model.njoints):
+        I = model.inertias[j]
+        if I.mass <= 0.0:
+            continue
+        ev = np.sort(np.linalg.eigvalsh(np.asarray(I.inertia, float)))
+        if ev[0] + ev[1] >= ev[2] * (1.0 - 1e-9):
+            continue
+        mean = float(ev.mean())
+        model.inertias[j] = pin.Inertia(I.mass, I.lever, mean * np.eye(3))
+        notes.append(f"{where}: the inertia of {model.names[j]!r}'s body is not physical (principal moments "
+                     f"{', '.join(f'{1e3 * x:.3g}' for x in ev)} g m^2 violate A + B >= C); set to their mean "
+                     f"{1e3 * mean:.3g} g m^2 (as MuJoCo's balanceinertia)")
+    return notes
 
 
 def _armature(raw: Mapping[str, Any], model: pin.Model, joint_names: list[str], srdf_path: Path | None,

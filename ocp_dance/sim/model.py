@@ -152,6 +152,7 @@ def build_model(robot, timestep: float | None = None, kp: np.ndarray | None = No
 
     Raises:
         ValueError: a joint type the model cannot express.
+        InputError: MuJoCo's compiler refuses the model (one line: the robot file, its message).
     """
     import mujoco
 
@@ -220,7 +221,13 @@ def build_model(robot, timestep: float | None = None, kp: np.ndarray | None = No
         if e > 0:
             a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
             a.forcerange = [-e, e]
-    model = spec.compile()
+    try:
+        model = spec.compile()
+    except ValueError as e:  # MuJoCo's compiler: one line naming the robot file and the element
+        from ..errors import InputError
+
+        raise InputError(robot.config_path, "urdf", "MuJoCo cannot build the simulation model: "
+                         + " ".join(str(e).split())) from None
     qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in order])
     dadr = np.array([model.jnt_dofadr[model.joint(n).id] for n in order])
     boxes = np.array([model.geom(b).id for b, _ in sole_names])
