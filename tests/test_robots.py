@@ -267,3 +267,25 @@ def test_non_physical_inertia_is_balanced_as_mujoco_does():
     assert np.allclose(ev, mujoco.MjSpec.compile(spec).body_inertia[1], rtol=1e-9)
     assert model.inertias[j].mass == 0.57 and np.allclose(model.inertias[j].lever, [0.01, 0.0, -0.02])
     assert all(model.inertias[i] == before[i] for i in range(model.njoints) if i != j)
+
+
+def test_example_robot_outside_the_registry_loads_and_simulates():
+    """examples/romeo.toml (Romeo, written from the README, not in the registry): it loads, its
+    two non-physical bodies are balanced and said, its hip yaws (+-15 deg, 0.32 rad/s) are
+    found for the turn limits, and MuJoCo builds its model with Pinocchio's masses."""
+    from pathlib import Path
+
+    import mujoco
+
+    from ocp_dance.scale import hip_yaws
+    from ocp_dance.sim.model import build_model
+
+    robot = load_robot(Path(__file__).resolve().parent.parent / "examples" / "romeo.toml")
+    assert robot.name == "romeo" and len(robot.model_notes) == 2
+    h = hip_yaws(robot)
+    assert h["left"]["joint"] == "LHipYaw" and h["right"]["joint"] == "RHipYaw"
+    assert h["left"]["range"] == pytest.approx((-0.2618, 0.2618), abs=1e-4) and h["left"]["speed"] == pytest.approx(0.32)
+    sim = build_model(robot)
+    mass = float(sum(sim.model.body_mass))
+    assert mass == pytest.approx(robot.mass, rel=1e-9)
+    assert isinstance(sim.model, mujoco.MjModel)

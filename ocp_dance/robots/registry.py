@@ -773,7 +773,7 @@ def balance_inertias(model: pin.Model, where: str = "urdf") -> list[str]:
             continue
         mean = float(ev.mean())
         model.inertias[j] = pin.Inertia(I.mass, I.lever, mean * np.eye(3))
-        notes.append(f"{where}: the inertia of {model.names[j]!r}'s body is not physical (principal moments "
+        notes.append(f"{where}: the body on joint {model.names[j]} has a non-physical inertia (principal moments "
                      f"{', '.join(f'{1e3 * x:.3g}' for x in ev)} g m^2 violate A + B >= C); set to their mean "
                      f"{1e3 * mean:.3g} g m^2 (as MuJoCo's balanceinertia)")
     return notes
