@@ -8,9 +8,20 @@ process and one after the other (so the machine's load is shared alike):
 3. the OCP on an excerpt (the first ``excerpt_s`` seconds of the motion, one window);
 4. the OCP over the whole dance (windows as in the problem's ``[ocp]`` table);
 
+5. the OCP over the whole dance doubled (:func:`doubled`: the task sequence and the arms'
+   motion repeated once, the second copy continuing from where the first one ends);
+6. the limit: the Pinocchio work one IPOPT iteration stands for, measured in the same process
+   (:func:`pinocchio_limit`: per knot, the analytic centroidal-dynamics derivatives, the RNEA
+   derivatives, the two soles' frame Jacobians and the frame placements, on the OCP's own
+   model, times the whole dance's knots);
+
 and reports, for each OCP run: knots, windows, build time (transcription + solver set-up,
 including any C compilation; ``compile_cache_hit`` tells), solve time, iterations, time per
-iteration, per-knot time per iteration, and the ratios full / excerpt and OCP / baseline.
+iteration, per-knot time per iteration, and the ratios full / excerpt, OCP / baseline,
+doubled / full (build + solve) and the whole dance's time per iteration over the limit
+(``full_per_iteration_over_limit``, as the issue defines it: the windows' iterations each
+cover about one window's knots, so ``full_per_knot_iteration_over_limit`` divides the solve
+time by the knot-iterations instead).
 The compiled derivative functions are warmed up first (one throw-away 1-s transcription), so
 the timed builds measure the transcription, not the one-off C compilation, which is reported
 on its own.
@@ -22,7 +33,76 @@ import json
 import time
 from pathlib import Path
 
-__all__ = ["run_bench"]
+__all__ = ["run_bench", "doubled", "pinocchio_limit"]
+
+
+def doubled(seq, upper_t, upper_q):
+    """The task sequence danced twice in a row, with the arms' motion: every task of the second
+    copy shifted by the dance's duration T (its STEPs land on their own support feet, so it
+    continues from where the first copy ends); the first copy's closing STAND and the second's
+    opening one become one. Returns (sequence, upper_t, upper_q)."""
+    import copy
+
+    import numpy as np
+
+    from .tasks.model import MidPoint, Squat, Stand, Step
+
+    T = max(t.tf for t in seq.tasks)
+    first = copy.deepcopy(seq.tasks)
+    second = []
+    for t in copy.deepcopy(seq.tasks):
+        t.t0 += T
+        t.tf += T
+        if isinstance(t, Squat):
+            t.t1 += T
+        if isinstance(t, Step) and t.mid is not None:
+            t.mid = MidPoint(t.mid.t1 + T, list(t.mid.r1), list(t.mid.rpy1))
+        second.append(t)
+    last = max((t for t in first if not isinstance(t, Squat)), key=lambda x: x.tf)
+    opening = min((t for t in second if not isinstance(t, Squat)), key=lambda x: x.t0)
+    if isinstance(last, Stand) and isinstance(opening, Stand):
+        last.tf = opening.tf
+        second.remove(opening)
+    out = copy.copy(seq)
+    out.tasks = sorted(first + second, key=lambda x: x.t0)
+    out.extra = dict(seq.extra)
+    t = np.asarray(upper_t, float)
+    q = np.asarray(upper_q, float)
+    keep = t + T > t[-1] + 1e-9
+    return out, np.concatenate([t, t[keep] + T]), np.concatenate([q, q[keep]])
+
+
+def pinocchio_limit(model, sole_frames, n_samples: int = 200, seed: int = 0) -> dict:
+    """Per knot [s], median over ``n_samples`` random states near the neutral configuration:
+    ``computeCentroidalDynamicsDerivatives``, ``computeRNEADerivatives``, the two soles'
+    ``getFrameJacobian`` (after ``computeJointJacobians``) and ``framesForwardKinematics``,
+    on ``model`` (Pinocchio's analytic algorithms, what one iteration of the OCP needs per knot
+    at least)."""
+    import numpy as np
+    import pinocchio as pin
+
+    rng = np.random.default_rng(seed)
+    data = model.createData()
+    fids = [model.getFrameId(f) for f in sole_frames]
+    q0 = pin.neutral(model)
+    algos = {
+        "centroidal_dynamics_derivatives": lambda q, v, a: pin.computeCentroidalDynamicsDerivatives(model, data, q, v, a),
+        "rnea_derivatives": lambda q, v, a: pin.computeRNEADerivatives(model, data, q, v, a),
+        "sole_jacobians": lambda q, v, a: (pin.computeJointJacobians(model, data, q),
+                                           [pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED) for f in fids]),
+        "frame_placements": lambda q, v, a: pin.framesForwardKinematics(model, data, q),
+    }
+    times = {k: [] for k in algos}
+    for _ in range(n_samples):
+        q = pin.integrate(model, q0, 0.1 * rng.standard_normal(model.nv))
+        v, a = rng.standard_normal(model.nv), rng.standard_normal(model.nv)
+        for k, f in algos.items():
+            t0 = time.perf_counter()
+            f(q, v, a)
+            times[k].append(time.perf_counter() - t0)
+    per = {k: float(np.median(x)) for k, x in times.items()}
+    return {"per_knot_s": float(sum(per.values())), "per_knot_by_algorithm_s": per, "nv": int(model.nv),
+            "n_samples": n_samples}
 
 
 def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: bool = False, progress=None) -> dict:
@@ -57,7 +137,7 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
         full = make_problem(prep.robot, prep.tasks, window=(t_a, t_b), dt_ocp=opts.dt_ocp, upper=upper, **kw)
         warm = make_problem(prep.robot, prep.tasks, window=(t_a, t_a + 1.0), dt_ocp=opts.dt_ocp, upper=upper,
                             driven=full.driven_joints, **kw)
-        transcribe(warm, codegen=True)
+        warm_nlp = transcribe(warm, codegen=True)
         from .ocp.codegen import compile_stats
 
         cs = compile_stats()
@@ -78,6 +158,7 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
                      upper=upper, rest_end=False, **kw)
     r = solve(p, codegen=opts.codegen)
     rep["excerpt"] = _ocp_figures(r, time.perf_counter() - t0, p.n_knots, 1)
+    twin_model = r.nlp.twin.model  # the model the OCP's dynamics use (free + driven joints)
 
     say("bench: OCP over the whole dance")
     t0 = time.perf_counter()
@@ -86,6 +167,22 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
     n_win = len(plan_windows(prep.tasks, t_a, t_b, opts.window_s, opts.overlap_s))
     rep["full"] = _ocp_figures(r, time.perf_counter() - t0, int(r.stats.get("n_knots", len(r.t))), n_win)
     rep["full"]["windows"] = r.stats.get("windows", [])
+    say("bench: OCP over the whole dance, doubled")
+    seq2, ut2, uq2 = doubled(prep.tasks, prep.upper_t, prep.upper_q)
+    s2 = seq2.sequence
+    t0 = time.perf_counter()
+    r2 = solve_dance(prep.robot, seq2, upper=(ut2, uq2), dt_ocp=opts.dt_ocp, window_s=opts.window_s,
+                     overlap_s=opts.overlap_s, codegen=opts.codegen, progress=say, **kw)
+    n_win2 = len(plan_windows(seq2, s2[0].t0, s2[-1].tf, opts.window_s, opts.overlap_s))
+    rep["double"] = _ocp_figures(r2, time.perf_counter() - t0, int(r2.stats.get("n_knots", len(r2.t))), n_win2)
+    rep["double"]["dance_s"] = s2[-1].tf - s2[0].t0
+
+    lim = pinocchio_limit(twin_model, prep.robot.sole_frames)
+    lim["model"] = "the OCP's twin model"
+    lim["n_knots"] = rep["full"]["n_knots"]
+    lim["per_iteration_s"] = lim["per_knot_s"] * lim["n_knots"]
+    rep["limit"] = lim
+    rep["solver"] = "ipopt"
     e, f = rep["excerpt"], rep["full"]
     rep["ratios"] = {
         "full_over_excerpt_knots": f["n_knots"] / e["n_knots"],
@@ -93,6 +190,9 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
         "full_over_excerpt_iterations": f["iterations"] / max(e["iterations"], 1),
         "full_over_excerpt_per_iteration": f["per_iteration_s"] / e["per_iteration_s"],
     }
+    rep["ratios"]["double_over_full"] = rep["double"]["build_solve_s"] / f["build_solve_s"]
+    rep["ratios"]["full_per_iteration_over_limit"] = f["per_iteration_s"] / lim["per_iteration_s"]
+    rep["ratios"]["full_per_knot_iteration_over_limit"] = 1e-3 * f["per_iteration_per_knot_ms"] / lim["per_knot_s"]
     if "baseline_s" in rep:
         rep["ratios"]["full_ocp_over_baseline"] = f["build_solve_s"] / rep["baseline_s"]
     rep["target_build_solve_s"] = 60.0
@@ -126,7 +226,10 @@ def format_bench(rep: dict) -> list[str]:
                    f"({rep['compile_s']:.1f} s compiling, warm-up {rep['codegen_warmup_s']:.1f} s)")
     if "baseline_s" in rep:
         out.append(f"  baseline (whole dance): {rep['baseline_s']:.1f} s")
-    for key, label in (("excerpt", f"OCP first {rep['excerpt_s']:g} s"), ("full", "OCP whole dance")):
+    for key, label in (("excerpt", f"OCP first {rep['excerpt_s']:g} s"), ("full", "OCP whole dance"),
+                       ("double", "OCP whole dance doubled")):
+        if key not in rep:
+            continue
         f = rep[key]
         state = "ok" if f["success"] else f"FAILED ({f['status']}; violated: {f['violated'] or 'none'})"
         out.append(f"  {label}: {state}, {f['n_knots']} knots in {f['n_windows_solved']}/{f['n_windows']} window(s), build {f['build_s']:.1f} s + solve {f['solve_s']:.1f} s = "
@@ -136,6 +239,14 @@ def format_bench(rep: dict) -> list[str]:
     out.append("  ratios: full/excerpt knots {:.2f}, build+solve {:.2f}, iterations {:.2f}, per iteration {:.2f}".format(
         r["full_over_excerpt_knots"], r["full_over_excerpt_build_solve"], r["full_over_excerpt_iterations"],
         r["full_over_excerpt_per_iteration"]))
+    if "limit" in rep:
+        lim = rep["limit"]
+        by = ", ".join(f"{k} {1e6 * v:.1f}" for k, v in lim["per_knot_by_algorithm_s"].items())
+        out.append(f"  limit ({lim['model']}, nv {lim['nv']}): {1e6 * lim['per_knot_s']:.1f} us per knot ({by} us) x "
+                   f"{lim['n_knots']} knots = {lim['per_iteration_s'] * 1e3:.1f} ms per iteration; whole dance per "
+                   f"iteration / limit {r['full_per_iteration_over_limit']:.0f}, per knot-iteration / limit "
+                   f"{r['full_per_knot_iteration_over_limit']:.0f}")
+        out.append(f"  doubled / whole dance (build + solve): {r['double_over_full']:.2f}")
     if "full_ocp_over_baseline" in r:
         out.append(f"  OCP (whole dance) / baseline: {r['full_ocp_over_baseline']:.2f}; "
                    f"interim target {rep['target_build_solve_s']:.0f} s build+solve: "
