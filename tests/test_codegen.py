@@ -215,3 +215,33 @@ def test_native_flags_dropped_if_the_compiler_rejects_them(tmp_path, monkeypatch
         g = compiled(kin_fun(), cache_dir=cache, opt="-O1 -march=native")
     st = compile_stats()["cg_test"]
     assert g.class_name() == "External" and st["flags"] == "-O1" and "-march=native" in st["reason"]
+
+
+def test_a_compile_is_said_and_a_cache_hit_is_silent(tmp_path):
+    heard = []
+    compiled(kin_fun(), cache_dir=tmp_path, progress=heard.append)
+    assert len(heard) == 2 and "compiling" in heard[0] and "first run" in heard[0] and "compiled in" in heard[1]
+    again = []
+    compiled(kin_fun(), cache_dir=tmp_path, progress=again.append)
+    assert again == [] and compile_stats()[kin_fun().name()]["cache_hit"]
+
+
+def test_functions_compiled_on_threads_equal_the_originals(tmp_path, monkeypatch):
+    """The transcription compiles its functions on a thread pool: each external still equals
+    its original (the compilers run in parallel, the code generation and loading do not
+    interfere)."""
+    import casadi as ca
+
+    from ocp_dance.ocp.transcription import _compile_all
+
+    monkeypatch.setenv("OCP_DANCE_CACHE", str(tmp_path))
+    monkeypatch.setenv("OCP_DANCE_THREADS", "2")
+    x = ca.SX.sym("x", 3)
+    fns = {f"f{i}": ca.Function(f"f{i}", [x], [ca.sin(x * (i + 1)) + ca.dot(x, x) ** i]) for i in range(4)}
+    heard = []
+    out = _compile_all(fns, heard.append)
+    args = np.array([0.3, -0.2, 0.5])
+    for n, f in fns.items():
+        assert np.allclose(np.asarray(out[n](args)), np.asarray(f(args)), rtol=1e-14, atol=0)
+        assert compile_stats()[n]["compiled"]
+    assert heard[-1].startswith("derivatives: 4 of 4 functions compiled")

@@ -191,7 +191,7 @@ def _run(cmd: list[str], timeout_s: float) -> tuple[int | None, str]:
 
 
 def compiled(fun: ca.Function, *, cache_dir: str | Path | None = None, opt: str = DEFAULT_OPT,
-             enabled: bool | None = None, timeout_s: float = 600) -> ca.Function:
+             enabled: bool | None = None, timeout_s: float = 600, progress=None) -> ca.Function:
     """``fun`` compiled to C and loaded as a ``casadi.external`` (cached on disk).
 
     Args:
@@ -204,6 +204,8 @@ def compiled(fun: ca.Function, *, cache_dir: str | Path | None = None, opt: str 
             disables).
         timeout_s: compiler wall-time limit [s]; on expiry the compiler is killed and
             ``fun`` returned.
+        progress: callable(str) told when the compiler actually runs (why, and how big the
+            code is) and when it is done; a cache hit says nothing.
 
     Returns:
         The external Function (same name, input/output names and sparsities; no
@@ -215,7 +217,7 @@ def compiled(fun: ca.Function, *, cache_dir: str | Path | None = None, opt: str 
              "path": None, "flags": opt, "reason": None}
     _STATS[name] = stats
     try:
-        out = _compiled(fun, stats, cache_dir, opt, enabled, timeout_s)
+        out = _compiled(fun, stats, cache_dir, opt, enabled, timeout_s, progress)
     except Exception as e:  # never crash the caller over an optimisation
         out = f"unexpected {type(e).__name__}: {_first_line(e)}"
     if isinstance(out, str):
@@ -227,8 +229,8 @@ def compiled(fun: ca.Function, *, cache_dir: str | Path | None = None, opt: str 
     return out
 
 
-def _compiled(fun: ca.Function, stats: dict, cache_dir, opt: str, enabled: bool | None,
-              timeout_s: float) -> ca.Function | str:
+def _compiled(fun: ca.Function, stats: dict, cache_dir, opt: str, enabled: bool | None, timeout_s: float,
+              progress=None) -> ca.Function | str:
     """The external, or why not (str)."""
     name = fun.name()
     if enabled is None:
@@ -278,9 +280,14 @@ def _compiled(fun: ca.Function, stats: dict, cache_dir, opt: str, enabled: bool 
             c_file.write_text(src)
             tmp_lib = Path(tmp) / path.name
             cmd = [*cc, *flags, str(c_file), "-o", str(tmp_lib), *_LIBS]
+            if progress is not None:
+                progress(f"derivatives: compiling {name} to C ({len(src) / 1e6:.1f} MB of code; no library for this "
+                         f"code in {cdir}: first run of this robot, margins or formulation here)")
             t1 = time.perf_counter()
             rc, out = _run(cmd, timeout_s)
             stats["compile_s"] = time.perf_counter() - t1
+            if progress is not None and rc == 0:
+                progress(f"derivatives: {name} compiled in {stats['compile_s']:.0f} s")
             if rc is None:
                 return f"compilation timed out after {timeout_s:g} s ({cc_desc} {stats['flags']})"
             if rc != 0 or not tmp_lib.is_file():

@@ -317,7 +317,7 @@ def screen_collision_pairs(problem: DanceProblem, proxies, q_full: np.ndarray, s
     return tuple(sorted(out))
 
 
-def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bool = False) -> Nlp:
+def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bool = False, progress=None) -> Nlp:
     """Build the NLP of a DanceProblem (per-knot SX functions, ``map``-ped over the knots).
 
     The decision vector is knot-major: ``x = vec(Z)``, ``Z`` (n_z, K) with rows
@@ -345,7 +345,7 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     W, M = P.weights, P.margins
     if proxies is None:
         proxies = default_proxies(robot)
-    kit = _kit(P, proxies, codegen)
+    kit = _kit(P, proxies, codegen, progress)
     (twin, q_idx, v_idx, tq_free, tv_free, tq_drv, tv_drv, nq_t, nv_t, nv, nd, nz, mass, mg, nterm, corners_local,
      o_par, npar, F_knot, names, knot_sizes, row0, n_r, F_int, n_gap, n_int, n_c, fns) = (
         kit[k] for k in ("twin", "q_idx", "v_idx", "tq_free", "tv_free", "tq_drv", "tv_drv", "nq_t", "nv_t", "nv",
@@ -758,6 +758,35 @@ def _free_joint_torques(twin, robot, P, q, v_t, a_t, corner_forces, mg):
     return ca.vertcat(*rows)
 
 
+def _compile_all(fns: dict, progress=None) -> dict:
+    """The derivative functions compiled to C (:func:`ocp_dance.ocp.codegen.compiled`), on
+    :func:`threads` threads at once: the compilers run outside the GIL, so a first compile
+    for a robot costs about its largest function's time instead of their sum. ``progress``
+    (callable(str) or None) hears one line per function actually compiled and a summary."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .codegen import compile_stats, compiled
+
+    say = progress or (lambda s_: None)
+    t0 = time.perf_counter()
+    def size(f) -> int:  # the largest first: the last compile to start is a small one
+        try:
+            return int(f.n_instructions())
+        except Exception:  # noqa: BLE001 - not an SXFunction
+            return 0
+
+    order = sorted(fns, key=lambda n: -size(fns[n]))
+    with ThreadPoolExecutor(max_workers=max(1, threads())) as pool:
+        futures = {n: pool.submit(compiled, fns[n], progress=say) for n in order}
+        out = {n: futures[n].result() for n in fns}
+    st = compile_stats()
+    built = [n for n in fns if st.get(n, {}).get("compile_s")]
+    if built:
+        say(f"derivatives: {len(built)} of {len(fns)} functions compiled to C in {time.perf_counter() - t0:.0f} s "
+            f"on {max(1, threads())} thread(s) (cached for the next runs)")
+    return out
+
+
 def threads() -> int:
     """Threads of the per-knot evaluations: ``OCP_DANCE_THREADS`` if set, else the CPUs this
     process may use (at most 8)."""
@@ -878,7 +907,7 @@ def default_proxies(robot):
 _KITS: dict = {}
 
 
-def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
+def _kit(P: DanceProblem, proxies, codegen: bool, progress=None) -> dict:
     """The per-knot and per-interval SX functions and their layout (cached, see _KITS)."""
     robot = P.robot
     # the frozen joints' values only: the free and driven entries of q_upper_ref (the window's
@@ -1157,9 +1186,7 @@ def _kit(P: DanceProblem, proxies, codegen: bool) -> dict:
     fns = {"H_knot": H_knot, "J_knot": J_knot, "G_knot": G_knot, "H_int": H_int, "J_int": J_int,
            "C_coll": C_fun, "H_coll": H_coll, "J_coll": J_coll}
     if codegen:
-        from .codegen import compiled
-
-        fns = {n: compiled(f) for n, f in fns.items()}
+        fns = _compile_all(fns, progress)
     knot_sizes = {n: knot_out[n].numel() for n in names}
     kit = dict(locals())
     kit["proxies_ref"] = proxies  # keeps id(proxies) alive while cached

@@ -106,7 +106,7 @@ def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, wi
         last = i == len(plan) - 1
         p = make_problem(robot, tasks, window=(a, b), dt_ocp=dt_ocp, upper=upper, initial=initial,
                          rest_end=last, driven=driven, **problem_kw)
-        nlp = transcribe(p, codegen=codegen)
+        nlp = transcribe(p, codegen=codegen, progress=say)
         base = guess_from_motion(nlp, guess) if guess is not None else None
         x0 = _warm_start(nlp, parts[-1][0], base) if parts else base
         r = solve(nlp, x0=x0, progress=say)
