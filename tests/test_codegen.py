@@ -245,3 +245,20 @@ def test_functions_compiled_on_threads_equal_the_originals(tmp_path, monkeypatch
         assert np.allclose(np.asarray(out[n](args)), np.asarray(f(args)), rtol=1e-14, atol=0)
         assert compile_stats()[n]["compiled"]
     assert heard[-1].startswith("derivatives: 4 of 4 functions compiled")
+
+
+def test_running_compilers_can_be_killed():
+    """A Ctrl-C during the transcription's threaded compiles kills the compilers (they run in
+    their own process groups, which the terminal's SIGINT does not reach)."""
+    import threading
+    import time
+
+    out = {}
+    th = threading.Thread(target=lambda: out.setdefault("r", codegen._run(["sleep", "30"], 60)))
+    th.start()
+    t0 = time.perf_counter()
+    while not codegen._RUNNING and time.perf_counter() - t0 < 5:
+        time.sleep(0.01)
+    assert codegen.kill_running() == 1
+    th.join(5)
+    assert not th.is_alive() and out["r"][0] != 0 and time.perf_counter() - t0 < 5

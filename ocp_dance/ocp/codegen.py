@@ -111,6 +111,7 @@ _SUFFIX = ".dylib" if sys.platform == "darwin" else ".dll" if os.name == "nt" el
 _CODEGEN_OPTS = {"with_header": False, "verbose": False, "main": False, "mex": False}
 
 _STATS: dict[str, dict] = {}
+_RUNNING: set = set()  # compiler processes running now (killed by kill_running)
 _LOADED: dict[Path, ca.Function] = {}  # library path -> external loaded in this process
 
 
@@ -173,6 +174,7 @@ def _run(cmd: list[str], timeout_s: float) -> tuple[int | None, str]:
                                 start_new_session=(os.name == "posix"))
     except OSError as e:
         return -1, f"cannot execute {cmd[0]}: {e}"
+    _RUNNING.add(proc)
     try:
         out, _ = proc.communicate(timeout=timeout_s)
     except BaseException as e:  # timeout, or KeyboardInterrupt: cc1 is not in our session
@@ -187,7 +189,25 @@ def _run(cmd: list[str], timeout_s: float) -> tuple[int | None, str]:
         if isinstance(e, subprocess.TimeoutExpired):
             return None, ""
         raise
+    finally:
+        _RUNNING.discard(proc)
     return proc.returncode, out
+
+
+def kill_running() -> int:
+    """Kill every compiler this process is running (their own process groups: a Ctrl-C does
+    not reach them); returns how many. The threads waiting on them see a failed compile."""
+    n = 0
+    for proc in list(_RUNNING):
+        try:
+            if os.name == "posix":
+                os.killpg(proc.pid, signal.SIGKILL)
+            else:
+                proc.kill()
+            n += 1
+        except (ProcessLookupError, PermissionError):
+            pass
+    return n
 
 
 def compiled(fun: ca.Function, *, cache_dir: str | Path | None = None, opt: str = DEFAULT_OPT,

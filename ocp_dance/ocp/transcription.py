@@ -765,7 +765,7 @@ def _compile_all(fns: dict, progress=None) -> dict:
     (callable(str) or None) hears one line per function actually compiled and a summary."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from .codegen import compile_stats, compiled
+    from .codegen import compile_stats, compiled, kill_running
 
     say = progress or (lambda s_: None)
     t0 = time.perf_counter()
@@ -776,9 +776,15 @@ def _compile_all(fns: dict, progress=None) -> dict:
             return 0
 
     order = sorted(fns, key=lambda n: -size(fns[n]))
-    with ThreadPoolExecutor(max_workers=max(1, threads())) as pool:
+    pool = ThreadPoolExecutor(max_workers=max(1, threads()))
+    try:
         futures = {n: pool.submit(compiled, fns[n], progress=say) for n in order}
         out = {n: futures[n].result() for n in fns}
+    except BaseException:  # Ctrl-C: the compilers run in their own sessions, stop them too
+        pool.shutdown(wait=False, cancel_futures=True)
+        kill_running()
+        raise
+    pool.shutdown()
     st = compile_stats()
     built = [n for n in fns if st.get(n, {}).get("compile_s")]
     if built:
