@@ -412,9 +412,9 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
         PAR_INT = np.vstack([spl(mid_t, nu_)[:, cols].T for nu_ in range(3)])
     PM = ca.DM(PAR_INT)
 
-    res = _map(F_knot, K)(Z, PAR_DM)
+    res = _map(fns["knot"], K)(Z, PAR_DM)
     R = dict(zip(names, res))
-    gaps = _map(F_int, K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH, PM)
+    gaps = _map(fns["interval"], K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH, PM)
 
     # ---------------- constraints, built on placeholders of the residuals (affine in them)
     Rs_ = ca.MX.sym("r", n_r, K)
@@ -1190,7 +1190,12 @@ def _kit(P: DanceProblem, proxies, codegen: bool, progress=None) -> dict:
 
     # the derivative functions, compiled to C when asked (cached on disk; values identical)
     fns = {"H_knot": H_knot, "J_knot": J_knot, "G_knot": G_knot, "H_int": H_int, "J_int": J_int,
-           "C_coll": C_fun, "H_coll": H_coll, "J_coll": J_coll}
+           "C_coll": C_fun, "H_coll": H_coll, "J_coll": J_coll,
+           # the value functions too: IPOPT evaluates them for g and f, and again inside
+           # jac_g and grad_f (whose first outputs are g and f); interpreted, they were about
+           # 45 % of the evaluation time. Their derivatives are never taken (the NLP's are
+           # the functions above), so an external, which has none, serves.
+           "knot": F_knot, "interval": F_int}
     if codegen:
         fns = _compile_all(fns, progress)
     knot_sizes = {n: knot_out[n].numel() for n in names}
