@@ -137,7 +137,7 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
         full = make_problem(prep.robot, prep.tasks, window=(t_a, t_b), dt_ocp=opts.dt_ocp, upper=upper, **kw)
         warm = make_problem(prep.robot, prep.tasks, window=(t_a, t_a + 1.0), dt_ocp=opts.dt_ocp, upper=upper,
                             driven=full.driven_joints, **kw)
-        warm_nlp = transcribe(warm, codegen=True)
+        transcribe(warm, codegen=True)
         from .ocp.codegen import compile_stats
 
         cs = compile_stats()

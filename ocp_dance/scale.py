@@ -323,18 +323,17 @@ def hip_yaws(robot) -> dict | None:
     (a leg without such a joint)."""
     import pinocchio as pin
 
+    from .robots.stance import joint_axis
+
     model = robot.model
-    data = model.createData()
-    pin.computeJointJacobians(model, data, pin.neutral(model))
+    q0 = pin.neutral(model)
     out = {}
     for side in ("left", "right"):
         best = None
         for name in robot.leg_joints[side]:
             jid = model.getJointId(name)
             iv, iq = model.joints[jid].idx_v, model.joints[jid].idx_q
-            J = pin.getJointJacobian(model, data, jid, pin.ReferenceFrame.WORLD)
-            w = J[3:, iv]
-            z = float(w[2] / max(np.linalg.norm(w), 1e-12))
+            z = float(joint_axis(model, jid, q0, world=True)[2])
             if best is None or abs(z) > abs(best[1]):
                 best = (name, z, iq, iv)
         name, z, iq, iv = best

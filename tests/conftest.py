@@ -13,3 +13,18 @@ def mocap_dir():
     if d is None:
         pytest.skip("real captures not found: set OCP_DANCE_DATA or place shared/mocap beside the repo")
     return d
+
+
+@pytest.fixture(scope="session")
+def talos():
+    """The registry's Talos (load_robot caches it; modules with their own fixture use theirs)."""
+    from ocp_dance.robots import load_robot
+
+    return load_robot("talos")
+
+
+@pytest.fixture(scope="session")
+def g1():
+    from ocp_dance.robots import load_robot
+
+    return load_robot("g1")

@@ -89,20 +89,6 @@ def test_never_narrower_than_plain_scaling():
     assert out.extra["robot_space"]["stance_width"]["offset_m"] == 0.0
 
 
-@pytest.fixture(scope="module")
-def g1():
-    from ocp_dance.robots import load_robot
-
-    return load_robot("g1")
-
-
-@pytest.fixture(scope="module")
-def talos():
-    from ocp_dance.robots import load_robot
-
-    return load_robot("talos")
-
-
 def _kit(robot):
     from ocp_dance.ocp.transcription import default_proxies
 

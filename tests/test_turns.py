@@ -12,18 +12,7 @@ import pytest
 from ocp_dance.scale import adapt_turns, hip_yaws
 from ocp_dance.tasks.model import Stand, Step, TaskSequence
 from ocp_dance.tasks.processors import support_phases
-from ocp_dance.robots import load_robot
 from ocp_dance.robots.leg_ik import solve_legs
-
-
-@pytest.fixture(scope="module")
-def talos():
-    return load_robot("talos")
-
-
-@pytest.fixture(scope="module")
-def g1():
-    return load_robot("g1")
 
 
 def one_step(yaw_f: float, psi_f: float, swing_s: float = 1.0) -> TaskSequence:

@@ -178,13 +178,7 @@ def _run(cmd: list[str], timeout_s: float) -> tuple[int | None, str]:
     try:
         out, _ = proc.communicate(timeout=timeout_s)
     except BaseException as e:  # timeout, or KeyboardInterrupt: cc1 is not in our session
-        try:
-            if os.name == "posix":
-                os.killpg(proc.pid, signal.SIGKILL)
-            else:
-                proc.kill()
-        except ProcessLookupError:
-            pass
+        _kill(proc)
         proc.communicate()
         if isinstance(e, subprocess.TimeoutExpired):
             return None, ""
@@ -194,20 +188,22 @@ def _run(cmd: list[str], timeout_s: float) -> tuple[int | None, str]:
     return proc.returncode, out
 
 
+def _kill(proc) -> bool:
+    """Kill a compiler and its process group (cc1 runs in it); False if it was gone."""
+    try:
+        if os.name == "posix":
+            os.killpg(proc.pid, signal.SIGKILL)
+        else:
+            proc.kill()
+        return True
+    except (ProcessLookupError, PermissionError):
+        return False
+
+
 def kill_running() -> int:
     """Kill every compiler this process is running (their own process groups: a Ctrl-C does
     not reach them); returns how many. The threads waiting on them see a failed compile."""
-    n = 0
-    for proc in list(_RUNNING):
-        try:
-            if os.name == "posix":
-                os.killpg(proc.pid, signal.SIGKILL)
-            else:
-                proc.kill()
-            n += 1
-        except (ProcessLookupError, PermissionError):
-            pass
-    return n
+    return sum(_kill(proc) for proc in list(_RUNNING))
 
 
 def compiled(fun: ca.Function, *, cache_dir: str | Path | None = None, opt: str = DEFAULT_OPT,

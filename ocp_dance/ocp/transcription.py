@@ -769,6 +769,7 @@ def _compile_all(fns: dict, progress=None) -> dict:
 
     say = progress or (lambda s_: None)
     t0 = time.perf_counter()
+
     def size(f) -> int:  # the largest first: the last compile to start is a small one
         try:
             return int(f.n_instructions())
