@@ -18,7 +18,9 @@ process and one after the other (so the machine's load is shared alike):
 and reports, for each OCP run: knots, windows, build time (transcription + solver set-up,
 including any C compilation; ``compile_cache_hit`` tells), solve time, iterations, time per
 iteration, per-knot time per iteration, and the ratios full / excerpt, OCP / baseline,
-doubled / full (build + solve) and the whole dance's time per iteration over the limit
+doubled / full and OCP / baseline (on the wall clock of the whole-dance solves: windows solved
+apart on several processes (``[ocp] workers``) overlap in time, so the windows' build + solve
+sums, also reported, exceed it) and the whole dance's time per iteration over the limit
 (``full_per_iteration_over_limit``, as the issue defines it: the windows' iterations each
 cover about one window's knots, so ``full_per_knot_iteration_over_limit`` divides the solve
 time by the knot-iterations instead).
@@ -162,20 +164,23 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
 
     say("bench: OCP over the whole dance")
     t0 = time.perf_counter()
+    workers = opts.workers or None
     r = solve_dance(prep.robot, prep.tasks, upper=upper, dt_ocp=opts.dt_ocp, window_s=opts.window_s,
-                    overlap_s=opts.overlap_s, codegen=opts.codegen, progress=say, **kw)
+                    overlap_s=opts.overlap_s, codegen=opts.codegen, progress=say, workers=workers, **kw)
     n_win = len(plan_windows(prep.tasks, t_a, t_b, opts.window_s, opts.overlap_s))
     rep["full"] = _ocp_figures(r, time.perf_counter() - t0, int(r.stats.get("n_knots", len(r.t))), n_win)
     rep["full"]["windows"] = r.stats.get("windows", [])
+    rep["full"]["workers"] = r.stats.get("workers", 1)
     say("bench: OCP over the whole dance, doubled")
     seq2, ut2, uq2 = doubled(prep.tasks, prep.upper_t, prep.upper_q)
     s2 = seq2.sequence
     t0 = time.perf_counter()
     r2 = solve_dance(prep.robot, seq2, upper=(ut2, uq2), dt_ocp=opts.dt_ocp, window_s=opts.window_s,
-                     overlap_s=opts.overlap_s, codegen=opts.codegen, progress=say, **kw)
+                     overlap_s=opts.overlap_s, codegen=opts.codegen, progress=say, workers=workers, **kw)
     n_win2 = len(plan_windows(seq2, s2[0].t0, s2[-1].tf, opts.window_s, opts.overlap_s))
     rep["double"] = _ocp_figures(r2, time.perf_counter() - t0, int(r2.stats.get("n_knots", len(r2.t))), n_win2)
     rep["double"]["dance_s"] = s2[-1].tf - s2[0].t0
+    rep["double"]["workers"] = r2.stats.get("workers", 1)
 
     lim = pinocchio_limit(twin_model, prep.robot.sole_frames)
     lim["model"] = "the OCP's twin model"
@@ -190,11 +195,15 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
         "full_over_excerpt_iterations": f["iterations"] / max(e["iterations"], 1),
         "full_over_excerpt_per_iteration": f["per_iteration_s"] / e["per_iteration_s"],
     }
-    rep["ratios"]["double_over_full"] = rep["double"]["build_solve_s"] / f["build_solve_s"]
+    # the whole-dance ratios on the wall clock (what a user waits: with windows solved apart on
+    # several processes the windows' build + solve sums exceed it); the sums' ratios beside them
+    rep["ratios"]["double_over_full"] = rep["double"]["wall_s"] / f["wall_s"]
+    rep["ratios"]["double_over_full_sums"] = rep["double"]["build_solve_s"] / f["build_solve_s"]
     rep["ratios"]["full_per_iteration_over_limit"] = f["per_iteration_s"] / lim["per_iteration_s"]
     rep["ratios"]["full_per_knot_iteration_over_limit"] = 1e-3 * f["per_iteration_per_knot_ms"] / lim["per_knot_s"]
     if "baseline_s" in rep:
-        rep["ratios"]["full_ocp_over_baseline"] = f["build_solve_s"] / rep["baseline_s"]
+        rep["ratios"]["full_ocp_over_baseline"] = f["wall_s"] / rep["baseline_s"]
+        rep["ratios"]["full_sums_over_baseline"] = f["build_solve_s"] / rep["baseline_s"]
     rep["target_build_solve_s"] = 60.0
     return rep
 
@@ -234,7 +243,8 @@ def format_bench(rep: dict) -> list[str]:
         state = "ok" if f["success"] else f"FAILED ({f['status']}; violated: {f['violated'] or 'none'})"
         out.append(f"  {label}: {state}, {f['n_knots']} knots in {f['n_windows_solved']}/{f['n_windows']} window(s), build {f['build_s']:.1f} s + solve {f['solve_s']:.1f} s = "
                    f"{f['build_solve_s']:.1f} s, {f['iterations']} it, {f['per_iteration_s']:.3f} s/it "
-                   f"({f['per_iteration_per_knot_ms']:.2f} ms/it/knot)")
+                   f"({f['per_iteration_per_knot_ms']:.2f} ms/it/knot); wall {f['wall_s']:.1f} s"
+                   + (f" on {f['workers']} processes" if f.get("workers", 1) > 1 else ""))
     r = rep["ratios"]
     out.append("  ratios: full/excerpt knots {:.2f}, build+solve {:.2f}, iterations {:.2f}, per iteration {:.2f}".format(
         r["full_over_excerpt_knots"], r["full_over_excerpt_build_solve"], r["full_over_excerpt_iterations"],
@@ -246,11 +256,12 @@ def format_bench(rep: dict) -> list[str]:
                    f"{lim['n_knots']} knots = {lim['per_iteration_s'] * 1e3:.1f} ms per iteration; whole dance per "
                    f"iteration / limit {r['full_per_iteration_over_limit']:.0f}, per knot-iteration / limit "
                    f"{r['full_per_knot_iteration_over_limit']:.0f}")
-        out.append(f"  doubled / whole dance (build + solve): {r['double_over_full']:.2f}")
+        out.append(f"  doubled / whole dance (wall): {r['double_over_full']:.2f} (build + solve sums "
+                   f"{r['double_over_full_sums']:.2f})")
     if "full_ocp_over_baseline" in r:
-        out.append(f"  OCP (whole dance) / baseline: {r['full_ocp_over_baseline']:.2f}; "
-                   f"interim target {rep['target_build_solve_s']:.0f} s build+solve: "
-                   f"{'met' if rep['full']['build_solve_s'] <= rep['target_build_solve_s'] else 'NOT met'}")
+        out.append(f"  OCP (whole dance, wall) / baseline: {r['full_ocp_over_baseline']:.2f} (build + solve sums "
+                   f"{r['full_sums_over_baseline']:.2f}); interim target {rep['target_build_solve_s']:.0f} s: "
+                   f"{'met' if rep['full']['wall_s'] <= rep['target_build_solve_s'] else 'NOT met'}")
     return out
 
 

@@ -243,7 +243,8 @@ def run_ocp(prob, out: str | Path, prep=None, progress: Callable[[str], None] | 
         return solve_dance(prep.robot, prep.tasks, upper=(prep.upper_t, prep.upper_q), dt_ocp=opts.dt_ocp,
                            window_s=opts.window_s, overlap_s=opts.overlap_s, progress=say, codegen=opts.codegen,
                            guess=guess, weights=opts.weights, margins=opts.margins, landing=opts.landing,
-                           solver_options={"ipopt": {"max_iter": opts.max_iter}}, emphasis=emphasis)
+                           solver_options={"ipopt": {"max_iter": opts.max_iter}}, emphasis=emphasis,
+                           workers=opts.workers or None)
 
     t0 = time.perf_counter()
     res = solve_with()
@@ -271,7 +272,7 @@ def run_ocp(prob, out: str | Path, prep=None, progress: Callable[[str], None] | 
         "options": {"dt_ocp": opts.dt_ocp, "window_s": opts.window_s, "overlap_s": opts.overlap_s,
                     "landing": opts.landing, "codegen": opts.codegen, "max_iter": opts.max_iter,
                     "warm_start": opts.warm_start, "execution_check": opts.execution_check,
-                    "execution_rounds": opts.execution_rounds,
+                    "execution_rounds": opts.execution_rounds, "workers": opts.workers,
                     "weights": vars(opts.weights), "margins": vars(opts.margins)},
         "execution_check": execution_log,
         "executes": (any(e.get("ok") and e.get("kept") for e in execution_log) if execution_log else None),

@@ -27,6 +27,8 @@ def test_defaults_and_overrides():
     ({"warm_start": "previous"}, "ocp.warm_start"),
     ({"max_iter": 0}, "ocp.max_iter"),
     ({"execution_rounds": -1}, "ocp.execution_rounds"),
+    ({"workers": -1}, "ocp.workers"),
+    ({"workers": 1.5}, "ocp.workers"),
     ({"execution_check": 1}, "ocp.execution_check"),
     ({"margins": {"mu": 0.4}}, "ocp.margins.mu"),
     ({"weights": {"lnding": 1.0}}, "ocp.weights.lnding"),

@@ -20,7 +20,7 @@ from ocp_dance.evaluate import evaluate
 from ocp_dance.ocp.problem import Margins, knot_grid, make_problem
 from ocp_dance.ocp.solve import NoSolutionFound, solve, to_motion
 from ocp_dance.ocp.transcription import GROUPS, c2_displacement, transcribe
-from ocp_dance.ocp.windows import plan_windows, solve_dance
+from ocp_dance.ocp.windows import plan_seams, plan_windows, solve_dance
 from ocp_dance.robots import load_robot
 from ocp_dance.tasks.model import Stand, Step, TaskSequence
 
@@ -237,11 +237,43 @@ def three_steps(robot) -> TaskSequence:
                         {"left_sole": [0, fy, 0], "right_sole": [0, -fy, 0], "waist_height": robot.execution.h_w})
 
 
+def alternating_steps(robot, n: int = 5) -> TaskSequence:
+    """n 12 cm steps forward, left and right in turn, with half-second stands between them."""
+    fy = robot.foot_y
+    tasks, t, x = [Stand(0.0, 0.6)], 0.6, {"left": 0.0, "right": 0.0}
+    for i in range(n):
+        foot = "left" if i % 2 == 0 else "right"
+        x[foot] += 0.12 if i else 0.06
+        tasks += [Step(foot, t, t + 0.5, [x[foot], fy if foot == "left" else -fy], 0.0, 0.0), Stand(t + 0.5, t + 1.0)]
+        t += 1.0
+    tasks[-1] = Stand(tasks[-1].t0, tasks[-1].t0 + 0.8)
+    return TaskSequence("test", 200, tasks, {"left_sole": [0, fy, 0], "right_sole": [0, -fy, 0],
+                                             "waist_height": robot.execution.h_w})
+
+
+def test_plan_seams_need_a_step_of_each_foot(talos):
+    seq = alternating_steps(talos, 6)
+    t1 = seq.sequence[-1].tf
+    plan = plan_windows(seq, 0.0, t1, window_s=2.5, overlap_s=1.2)
+    assert plan_seams(seq, plan, 1.2) is None  # each foot steps every 2 s: no room in 2.5-s windows
+    plan = plan_windows(seq, 0.0, t1, window_s=4.0, overlap_s=2.0)
+    seams = plan_seams(seq, plan, 2.0)
+    assert seams is not None and len(seams) == len(plan) - 1
+    for (start, c1, c2), (a, j, b), nxt in zip(seams, plan, plan[1:]):
+        assert a < start <= c1 <= j <= c2 < nxt[2]  # c1 in window i, c2 in window i+1, around the junction
+        for foot in ("left", "right"):
+            assert any(c1 < st.t0 < c2 for st in seq.steps if st.foot == foot)
+
+
 def test_windows_join_c2_and_meet_every_constraint(talos):
     seq = three_steps(talos)
-    r = solve_dance(talos, seq, window_s=2.5, overlap_s=1.2)
+    r = solve_dance(talos, seq, window_s=2.5, overlap_s=1.2, workers=1)  # one window after the other
     assert r.stats["n_windows"] >= 2
     assert r.success, r.summary()
+    _joins_are_c2_and_the_motion_passes(r, seq, talos)
+
+
+def _joins_are_c2_and_the_motion_passes(r, seq, talos):
     # one knot grid, and the C2 interpolant's gaps are closed across the junctions too
     model = r.nlp.twin.model
     fr = r.nlp.tv_free
@@ -567,3 +599,32 @@ def test_squat_reaches_the_dancers_depth(talos):
     m = to_motion(r, dt=0.005)
     ev = evaluate(m, tasks, talos, collision_stride=20).metrics
     assert ev["squat_depth_err_max_m"] <= 0.002, ev["squats"]
+
+
+def test_a_fixed_final_state_is_met_and_its_redundant_rows_dropped(step_result, talos):
+    """A seam's far end: the last knot bounded to a given state (group final_state), its
+    support-acceleration rows (constants there) left out, and the problem still solves."""
+    from ocp_dance.ocp.problem import InitialState
+
+    r = step_result
+    K = len(r.t)
+    k_mid = int(np.argmin(np.abs(r.t - 1.5)))  # in the last double support
+    vf = np.zeros(talos.nv)
+    af = np.zeros(talos.nv)
+    vf[r.nlp.v_idx] = r.v[k_mid]
+    af[r.nlp.v_idx] = r.a[k_mid]
+    fin = InitialState(np.array(r.q[k_mid]), vf, af, r.stance[k_mid].copy())
+    p = make_problem(talos, one_step(talos, 0.25), window=(0.0, float(r.t[k_mid])), dt_ocp=0.04,
+                     upper=waving_arms(talos), final=fin)
+    assert not p.rest_end
+    nlp = transcribe(p)
+    assert "final_state" in nlp.bound_groups and "rest_end" not in nlp.bound_groups
+    n_acc = nlp.g_groups["support_acceleration"]
+    n_ref = transcribe(dataclasses.replace(p, final=None)).g_groups["support_acceleration"]
+    assert (n_ref.stop - n_ref.start) - (n_acc.stop - n_acc.start) == 12  # both soles' rows at the last knot
+    res = solve(nlp, x0=np.concatenate([r.x.reshape(K, -1)[:k_mid + 1].reshape(-1)]))
+    assert res.success, res.summary()
+    fr = nlp.tv_free
+    assert np.abs(pin.difference(nlp.twin.model, res.q_reduced[-1], r.q_reduced[k_mid])[fr]).max() < 1e-7
+    assert np.abs(res.v[-1, fr] - r.v[k_mid, fr]).max() < 1e-7
+    assert np.abs(res.stance[-1] - r.stance[k_mid]).max() < 1e-9

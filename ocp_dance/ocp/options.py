@@ -16,6 +16,10 @@
                          # the dance re-solved, at most this many times (0: check only;
                          # ocp_dance.refine)
     execution_check = true  # false: no execution check
+    workers = 1          # 1: the windows of a long dance one after the other, each from the
+                         # previous one's junction; N > 1 (experimental): solved apart on N
+                         # processes and joined by re-solved seams (ocp_dance.ocp.windows);
+                         # 0: OCP_DANCE_WORKERS, else 1
     [ocp.weights]        # any field of ocp_dance.ocp.problem.Weights (units there)
     [ocp.margins]        # any field of ocp_dance.ocp.problem.Margins (units there)
 """
@@ -44,6 +48,7 @@ class OcpOptions:
     warm_start: str = "nominal"
     execution_rounds: int = 2
     execution_check: bool = True
+    workers: int = 1
     weights: Weights = field(default_factory=Weights)
     margins: Margins = field(default_factory=Margins)
 
@@ -89,7 +94,7 @@ def ocp_options(table: dict | None, source) -> OcpOptions:
         if t["warm_start"] not in WARM_STARTS:
             raise ProblemDefinitionError(source, "ocp.warm_start", f"one of {', '.join(WARM_STARTS)}, got {t['warm_start']!r}")
         kw["warm_start"] = t["warm_start"]
-    for key, lo in (("max_iter", 1), ("execution_rounds", 0)):
+    for key, lo in (("max_iter", 1), ("execution_rounds", 0), ("workers", 0)):
         if key in t:
             v = t[key]
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:

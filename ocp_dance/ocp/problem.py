@@ -243,6 +243,8 @@ class DanceProblem:
         landing: ``"free"`` (landing poses are variables with the ``landing`` costs) or
             ``"fixed"`` (the dancer's landing poses are constraints).
         initial: fixed first-knot state (window junction) or None (rest at the reference).
+        final: fixed last-knot state (the far end of a seam between two windows solved
+            apart, :func:`~ocp_dance.ocp.windows.solve_dance`) or None (then ``rest_end``).
         weights, margins: see :class:`Weights`, :class:`Margins`.
         rest_start, rest_end: zero velocity and acceleration at the first / last knot.
         solver: ``"ipopt"``.
@@ -267,6 +269,7 @@ class DanceProblem:
     upper: tuple[np.ndarray, np.ndarray] | None = None
     landing: str = "free"
     initial: InitialState | None = None
+    final: InitialState | None = None
     weights: Weights = field(default_factory=Weights)
     margins: Margins = field(default_factory=Margins)
     rest_start: bool = True
@@ -318,7 +321,7 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
                  upper: tuple[np.ndarray, np.ndarray] | None = None, solver: str = "ipopt",
                  solver_options: dict | None = None, rest_start: bool = True, rest_end: bool = True,
                  landing: str = "free", initial: InitialState | None = None,
-                 driven: tuple[str, ...] | None = None,
+                 final: InitialState | None = None, driven: tuple[str, ...] | None = None,
                  emphasis: tuple[tuple[float, float], ...] = ()) -> DanceProblem:
     """Build a :class:`DanceProblem`: knot grid, references at the knots and the IK nominal.
 
@@ -336,6 +339,7 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
         rest_start, rest_end: zero velocity and acceleration at the first / last knot.
         landing: one of :data:`LANDING_MODES`.
         initial: fixed first-knot state (then ``rest_start`` is ignored).
+        final: fixed last-knot state (then ``rest_end`` is ignored).
         driven: the driven upper-body joints (default: those that move in ``upper`` inside
             the window; windows of one dance pass the dance's set so that they share it).
 
@@ -403,7 +407,8 @@ def make_problem(robot, tasks: TaskSequence, window: tuple[float, float] | None 
     free = tuple(robot.leg_joints["left"]) + tuple(robot.leg_joints["right"]) + (robot.torso_yaw_joint,)
     return DanceProblem(robot, tasks, (t0, t1), float(dt_ocp), knots, landing_knots, tuple(mids), refs, q_std, free,
                         tuple(driven_out), None if upper is None else (np.asarray(upper[0], float), np.asarray(upper[1], float)),
-                        landing, initial, weights or Weights(), margins or Margins(), rest_start, rest_end, solver,
+                        landing, initial, final, weights or Weights(), margins or Margins(), rest_start,
+                        rest_end and final is None, solver,
                         dict(solver_options or {}), tuple((float(a), float(b)) for a, b in emphasis))
 
 

@@ -298,7 +298,7 @@ def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, derivativ
         if not res.solver_success or rounds >= collision_rounds or nlp.proxies is None or not len(nlp.proxies.pairs):
             break
         miss = [kp for kp in screen_collision_pairs(P, nlp.proxies, res.q, P.margins.collision - 0.5 * tol_check)
-                if kp not in set(nlp.coll_pairs)]
+                if kp not in set(nlp.coll_pairs) and not (P.final is not None and kp[0] == P.n_knots - 1)]
         if not miss:
             break
         rounds += 1

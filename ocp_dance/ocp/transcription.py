@@ -116,6 +116,8 @@ GROUPS = {
     "initial_stance": "first knot's stance poses at the plan's (bounds) [m, rad]",
     "landing_fixed": "landing poses at the dancer's when problem.landing == 'fixed' (bounds) [m, rad]",
     "initial_state": "first knot's q, v, a at the previous window's (bounds)",
+    "final_state": "last knot's q, v, a and stance poses at the next window's (bounds; a seam between windows "
+                   "solved apart)",
     "last_jerk": "root acceleration increment (block j) of the last knot, which no interval uses, at zero (bounds)",
     "rest_start": "zero velocity and acceleration at the first knot (bounds: a C2 start from a held pose)",
     "rest_end": "zero root and torso velocity and acceleration at the last knot (bounds: a C2 stop into a held pose; the held soles stop the legs)",
@@ -357,6 +359,8 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     q_nom = refs.q_nominal[:, q_idx].T.copy()  # (nq_t, K)
     if coll_pairs is None:
         coll_pairs = screen_collision_pairs(P, proxies, refs.q_nominal)
+    if P.final is not None:  # a fixed last knot: its distances are constants
+        coll_pairs = [(k, p_) for k, p_ in coll_pairs if k != K - 1]
 
     # ---------------- decision variables (knot-major)
     x = ca.MX.sym("x", nz * K)
@@ -465,9 +469,10 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
         for k in range(K):
             if not contact[k, i]:
                 continue
-            if k > 0 or (P.initial is None and not P.rest_start):
+            if (k > 0 or (P.initial is None and not P.rest_start)) and not (k == K - 1 and P.final is not None):
                 # (at a rest start, v = a = 0 and the first knot's support_pose already give
-                # e = e' = e'' = 0: the Baumgarte row would repeat them)
+                # e = e' = e'' = 0: the Baumgarte row would repeat them; at a fixed last knot
+                # the row is a constant)
                 acc_k[i].append(k)
             if k > 0 and contact[k - 1, i]:
                 continue
@@ -485,8 +490,8 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
                                            ca.vec(cols(out("sole_acc_r"), acc_k[1]))), 0.0, 0.0)
     land_exprs, landv_exprs = [], []
     for k, st in sorted(P.landing_knots.items()):
-        if k == 0 and P.initial is not None:
-            continue  # fixed by the initial state
+        if (k == 0 and P.initial is not None) or (k == K - 1 and P.final is not None):
+            continue  # fixed by the initial / final state
         tag = "l" if st.foot == "left" else "r"
         land_exprs.append(out(f"sole_err_{tag}")[:, k])
         landv_exprs.append(out(f"sole_vel_{tag}")[:, k])
@@ -682,6 +687,14 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
         if P.rest_start:
             bound("rest_start", np.concatenate([xi("v", range(nv), [0]), xi("a", range(nv), [0])]), 0.0, 0.0)
     bound("last_jerk", xi("j", range(6), [K - 1]), 0.0, 0.0)
+    if P.final is not None:
+        import pinocchio as pin
+
+        qf = P.final.q[q_idx]
+        xf = np.concatenate([pin.difference(twin.model, q_nom[:, K - 1], qf)[tv_free], P.final.v[v_idx][tv_free],
+                             P.final.a[v_idx][tv_free], np.asarray(P.final.stance, float).reshape(-1)])
+        bound("final_state", np.concatenate([xi("dq", range(nv), [K - 1]), xi("v", range(nv), [K - 1]),
+                                             xi("a", range(nv), [K - 1]), xi("s", range(6), [K - 1])]), xf, xf)
     if P.landing == "fixed" and P.landing_knots:
         idx, val = [], []
         for k, st in P.landing_knots.items():

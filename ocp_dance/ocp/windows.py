@@ -23,12 +23,12 @@ import time
 
 import numpy as np
 
-from ..tasks.model import Stand, TaskSequence
+from ..tasks.model import FEET, Stand, TaskSequence
 from .problem import InitialState, make_problem
 from .solve import SolveResult, solve
 from .transcription import transcribe
 
-__all__ = ["guess_from_motion", "plan_windows", "solve_dance"]
+__all__ = ["default_workers", "guess_from_motion", "plan_seams", "plan_windows", "solve_dance"]
 
 
 def _double_support_times(tasks: TaskSequence) -> list[float]:
@@ -72,10 +72,123 @@ def plan_windows(tasks: TaskSequence, t_start: float, t_end: float, window_s: fl
         a = j
 
 
+def plan_seams(tasks: TaskSequence, plan: list[tuple[float, float, float]],
+               overlap_s: float = 1.5) -> list[tuple[float, float, float]] | None:
+    """For windows solved apart (:func:`solve_dance` with ``workers`` > 1): per junction j of
+    ``plan`` (:func:`plan_windows`), ``(start, c1, c2)`` [s]; None if some junction has none.
+
+    The seam [c1, c2] (STAND half times, c1 <= j <= c2) is re-solved from window i's state at
+    c1 to window i+1's at c2: window i is kept up to c1, the seam from c1 to c2, window i+1
+    from c2. Each foot must lift off inside the seam (the two windows place the feet apart,
+    free landing poses, and a foot that stood through the seam would have to stand at both
+    places); of those, the shortest seam nearest the junction. Window i+1 starts from a free
+    state at ``start``, a STAND half time about ``overlap_s / 2`` before c1 (at least c1), so
+    its state at c2 is not its free start's; c1 is inside window i, c2 before the next seam.
+    """
+    cands = np.array(_double_support_times(tasks))
+    lifts = {side: np.array(sorted(st.t0 for st in tasks.steps if st.foot == side)) for side in FEET}
+    out = []
+    lo_bound = plan[0][0] + 0.5  # c1 > the previous part's start (window i's own start or the last c2)
+    for i, (a, j, b) in enumerate(plan[:-1]):
+        hi_bound = plan[i + 1][1] - 0.5 if i + 2 < len(plan) else plan[i + 1][2]
+        c1s = cands[(cands > lo_bound - 1e-9) & (cands <= j + 1e-9)]
+        c2s = cands[(cands >= j - 1e-9) & (cands <= hi_bound + 1e-9)]
+        best = None
+        for c1 in c1s:
+            for c2 in c2s[c2s > c1 + 1e-9]:
+                if not all(((L > c1) & (L < c2)).any() for L in lifts.values()):
+                    continue
+                score = (c2 - c1) + abs(0.5 * (c1 + c2) - j)
+                if best is None or score < best[0]:
+                    best = (score, float(c1), float(c2))
+        if best is None:
+            return None
+        _, c1, c2 = best
+        starts = cands[(cands > lo_bound - 1e-9) & (cands <= c1 + 1e-9)]
+        start = float(starts[np.argmin(np.abs(starts - (c1 - overlap_s / 2)))]) if len(starts) else c1
+        out.append((start, c1, c2))
+        lo_bound = c2
+    return out
+
+
+#: What the windows of one dance share (set before the worker processes fork, so they inherit
+#: it, the compiled functions included, instead of receiving it).
+_CTX: dict = {}
+
+
+def _window(spec: dict) -> SolveResult:
+    """Solve one window or seam of the dance in ``_CTX``. ``spec``: ``window`` (a, b) [s],
+    ``initial`` / ``final`` (InitialState or None), ``rest_end``, ``warm`` [(SolveResult, t_lo,
+    t_hi)] to start from on their knots, ``label`` for the progress lines."""
+    c = _CTX
+    p = make_problem(c["robot"], c["tasks"], window=spec["window"], dt_ocp=c["dt_ocp"], upper=c["upper"],
+                     initial=spec.get("initial"), final=spec.get("final"), rest_start=spec.get("rest_start", True),
+                     rest_end=spec.get("rest_end", False), driven=c["driven"], **c["problem_kw"])
+    nlp = transcribe(p, codegen=c["codegen"], progress=c["say"])
+    base = guess_from_motion(nlp, c["guess"]) if c["guess"] is not None else None
+    x0 = _warm_start(nlp, spec["warm"], base) if spec.get("warm") else base
+    return solve(nlp, x0=x0, progress=c["say"])
+
+
+def _window_apart(spec: dict) -> SolveResult:
+    """:func:`_window` in a worker process: the result without its transcription (CasADi
+    graphs do not cross processes; the arrays do). The per-knot evaluations of each process
+    get its share of the CPUs."""
+    import os
+
+    os.environ["OCP_DANCE_THREADS"] = str(_CTX["threads"])
+    r = _window(spec)
+    return dataclasses.replace(r, nlp=None, problem=None)
+
+
+def _state_at(r: SolveResult, k: int, v_idx: np.ndarray, nv: int) -> InitialState:
+    """The full state of a window's result at its knot k (a junction or a seam end); v_idx:
+    the twin's velocity indices into the full v."""
+    vf = np.zeros(nv)
+    af = np.zeros(nv)
+    vf[v_idx] = r.v[k]
+    af[v_idx] = r.a[k]
+    return InitialState(np.array(r.q[k]), vf, af, r.stance[k].copy())
+
+
+def _knot(r: SolveResult, t: float) -> int:
+    k = int(np.argmin(np.abs(r.t - t)))
+    if abs(r.t[k] - t) > 1e-9:
+        raise RuntimeError(f"{t:.3f} s is not a knot of the window [{r.t[0]:.3f}, {r.t[-1]:.3f}] s")
+    return k
+
+
+def default_workers() -> int:
+    """Processes for windows solved apart: ``OCP_DANCE_WORKERS`` if set, else 1 (the windows
+    one after the other, each from the previous one's junction state). Solving apart is
+    experimental: a window that starts mid-dance from a free state can fail where the chain
+    succeeds (measured on a synthetic six-step walk)."""
+    import os
+
+    env = os.environ.get("OCP_DANCE_WORKERS")
+    if env:
+        try:
+            n = int(env)
+        except ValueError:
+            n = 0
+        if n < 1:
+            from ..errors import InputError
+
+            raise InputError("environment", "OCP_DANCE_WORKERS", f"a positive integer, got {env!r}")
+        return n
+    return 1
+
+
 def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, window_s: float = 20.0,
                 overlap_s: float = 1.5, progress=None, codegen: bool = False, guess=None,
-                **problem_kw) -> SolveResult:
+                workers: int | None = None, **problem_kw) -> SolveResult:
     """Solve the whole dance window by window (:func:`plan_windows`) and assemble the result.
+
+    With one worker the windows form a chain: window i+1 starts at window i's junction from
+    window i's state there. With more, the windows are independent (window i+1 starts earlier,
+    from a free state, :func:`plan_seams`) and are solved at once on ``workers`` processes;
+    then each seam is re-solved between the two windows' states (also at once) and the dance
+    is joined from windows and seams (C2 at every join: the seams' end states are fixed).
 
     Args:
         robot, tasks, upper, dt_ocp: as :func:`~ocp_dance.ocp.problem.make_problem`.
@@ -85,50 +198,125 @@ def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, wi
         guess: a Motion of the same robot over the dance (the baseline's) to start every
             window from (:func:`guess_from_motion`) instead of the IK nominal; the overlap with
             the previous window still starts from that window's solution.
+        workers: processes (default :func:`default_workers`; at most one per window).
         **problem_kw: passed to ``make_problem`` (weights, margins, landing, solver_options...).
 
     Returns:
-        The assembled :class:`SolveResult` over the dance; on the first failed window, that
-        window's result (``success`` False, its window in ``stats["window"]``): nothing after
-        it is solved, nothing claims success.
+        The assembled :class:`SolveResult` over the dance; on a failed window (or seam), that
+        window's result (``success`` False, its window in ``stats["window"]``): nothing claims
+        success.
     """
     say = progress or (lambda s_: None)
     seq = tasks.sequence
     t0, t1 = min(t.t0 for t in seq), max(t.tf for t in seq)
     plan = plan_windows(tasks, t0, t1, window_s, overlap_s)
     full = make_problem(robot, tasks, window=(t0, t1), dt_ocp=dt_ocp, upper=upper, **problem_kw)
-    driven = full.driven_joints
-    parts: list[tuple[SolveResult, int]] = []
-    initial = None
-    stats = {"windows": [], "n_knots": full.n_knots}
+    _CTX.clear()
+    _CTX.update(robot=robot, tasks=tasks, upper=upper, dt_ocp=dt_ocp, driven=full.driven_joints, codegen=codegen,
+                guess=guess, problem_kw=problem_kw, say=say)
+    n_work = min(default_workers() if workers is None else int(workers), len(plan))
+    stats = {"windows": [], "n_knots": full.n_knots, "workers": n_work}
     t_all = time.perf_counter()
+    if n_work <= 1:
+        return _chain(full, plan, stats, t_all)
+    return _apart(full, plan, overlap_s, n_work, stats, t_all)
+
+
+def _window_stats(r: SolveResult, a: float, b: float, kind: str, **extra) -> dict:
+    return {"kind": kind, "window_s": [a, b], **extra, "n_knots": len(r.t), "iterations": r.iterations,
+            "build_s": r.build_time, "solve_s": r.solve_time, "success": r.success, "status": r.status,
+            "violated": r.violated, "collision_rounds": r.stats.get("collision_rounds", 0)}
+
+
+def _failed(r: SolveResult, stats: dict, a: float, b: float, i: int) -> SolveResult:
+    r.stats = {**r.stats, **stats, "window": [a, b], "failed_window": i}
+    return r
+
+
+def _chain(full, plan, stats, t_all) -> SolveResult:
+    """The windows one after the other, each from the previous one's junction state."""
+    say = _CTX["say"]
+    parts: list[tuple[SolveResult, int, int]] = []
+    initial = None
     for i, (a, j, b) in enumerate(plan):
         last = i == len(plan) - 1
-        p = make_problem(robot, tasks, window=(a, b), dt_ocp=dt_ocp, upper=upper, initial=initial,
-                         rest_end=last, driven=driven, **problem_kw)
-        nlp = transcribe(p, codegen=codegen, progress=say)
-        base = guess_from_motion(nlp, guess) if guess is not None else None
-        x0 = _warm_start(nlp, parts[-1][0], base) if parts else base
-        r = solve(nlp, x0=x0, progress=say)
-        w = {"window_s": [a, b], "junction_s": j, "n_knots": p.n_knots, "iterations": r.iterations,
-             "build_s": r.build_time, "solve_s": r.solve_time, "success": r.success, "status": r.status,
-             "violated": r.violated, "collision_rounds": r.stats.get("collision_rounds", 0)}
-        stats["windows"].append(w)
+        warm = [(parts[-1][0], a - 1e-9, b + 1e-9)] if parts else None
+        r = _window({"window": (a, b), "initial": initial, "rest_end": last, "warm": warm})
+        stats["windows"].append(_window_stats(r, a, b, "window", junction_s=j))
         say(f"window {i + 1}/{len(plan)} [{a:.2f}, {b:.2f}] s: {r.summary()}")
         if not r.success:
-            r.stats = {**r.stats, **stats, "window": [a, b], "failed_window": i}
-            return r
-        kj = int(np.argmin(np.abs(p.knots - j)))
-        parts.append((r, kj))
+            return _failed(r, stats, a, b, i)
+        kj = _knot(r, j)
+        parts.append((r, 0, kj if not last else len(r.t)))
         if not last:
-            nlp = r.nlp
-            qf = np.array(r.q[kj])
-            vf = np.zeros(robot.nv)
-            af = np.zeros(robot.nv)
-            vf[nlp.v_idx] = r.v[kj]
-            af[nlp.v_idx] = r.a[kj]
-            initial = InitialState(qf, vf, af, r.stance[kj].copy())
+            initial = _state_at(r, kj, r.nlp.v_idx, full.robot.nv)
     return _assemble(full, parts, stats, time.perf_counter() - t_all)
+
+
+def _apart(full, plan, overlap_s, n_work, stats, t_all) -> SolveResult:
+    """The windows at once on ``n_work`` processes, then the seams between them at once."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .transcription import _kit, default_proxies
+
+    say = _CTX["say"]
+    seams = plan_seams(full.tasks, plan, overlap_s)
+    if seams is None:
+        say("windows solved one after the other: some junction has no seam in which both feet step")
+        stats["workers"] = 1
+        return _chain(full, plan, stats, t_all)
+    # window i from its start to past its seam's c1 (plan end, or c1's successor if later)
+    spans = [(plan[0][0], plan[0][2])] + [(s[0], w[2]) for s, w in zip(seams, plan[1:])]
+    n = len(plan)
+    say(f"{n} windows solved apart on {n_work} processes, then {len(seams)} seam(s) between them")
+    # the functions built (compiled) once, here: the workers inherit them
+    probe = make_problem(full.robot, full.tasks, window=(spans[0][0], min(spans[0][1], spans[0][0] + 1.0)),
+                         dt_ocp=full.dt_ocp, upper=_CTX["upper"], driven=full.driven_joints, **_CTX["problem_kw"])
+    kit = _kit(probe, default_proxies(full.robot), _CTX["codegen"], say)
+    v_idx = kit["v_idx"]
+    from .transcription import threads
+
+    _CTX["threads"] = max(1, threads() // n_work)
+    specs = [{"window": (a, b), "initial": None, "rest_start": i == 0, "rest_end": i == n - 1}
+             for i, (a, b) in enumerate(spans)]
+    with ProcessPoolExecutor(max_workers=n_work, mp_context=mp.get_context("fork")) as ex:
+        wins = list(ex.map(_window_apart, specs))
+        for i, ((a, b), r) in enumerate(zip(spans, wins)):
+            stats["windows"].append(_window_stats(r, a, b, "window"))
+            say(f"window {i + 1}/{n} [{a:.2f}, {b:.2f}] s: {r.summary()}")
+            if not r.success:
+                r.problem = full
+                return _failed(r, stats, a, b, i)
+        sspecs = []
+        for i, (start, c1, c2) in enumerate(seams):
+            wa, wb = wins[i], wins[i + 1]
+            j = plan[i][1]
+            sspecs.append({"window": (c1, c2), "initial": _state_at(wa, _knot(wa, c1), v_idx, full.robot.nv),
+                           "final": _state_at(wb, _knot(wb, c2), v_idx, full.robot.nv), "rest_end": False,
+                           "warm": [(wa, c1 - 1e-9, j - 1e-9), (wb, j - 1e-9, c2 + 1e-9)]})
+        sres = list(ex.map(_window_apart, sspecs))
+    for i, ((_s, c1, c2), r) in enumerate(zip(seams, sres)):
+        stats["windows"].append(_window_stats(r, c1, c2, "seam"))
+        say(f"seam {i + 1}/{len(seams)} [{c1:.2f}, {c2:.2f}] s: {r.summary()}")
+        if not r.success:
+            r.problem = full
+            return _failed(r, stats, c1, c2, n + i)
+    parts = []
+    k_from = 0
+    for i, r in enumerate(wins):
+        k_to = _knot(r, seams[i][1]) if i < len(seams) else len(r.t)
+        parts.append((r, k_from, k_to))
+        if i < len(seams):
+            parts.append((sres[i], 0, len(sres[i].t) - 1))
+            k_from = _knot(wins[i + 1], seams[i][2])
+    res = _assemble(full, parts, stats, time.perf_counter() - t_all)
+    # the join's transcription (to_motion samples the interpolant with its twin: the same for
+    # every window of the dance): the shortest part's
+    res.nlp = transcribe(make_problem(full.robot, full.tasks, window=seams[0][1:], dt_ocp=full.dt_ocp,
+                                      upper=_CTX["upper"], driven=full.driven_joints, **_CTX["problem_kw"]),
+                         codegen=_CTX["codegen"])
+    return res
 
 
 def guess_from_motion(nlp, motion) -> np.ndarray:
@@ -177,52 +365,57 @@ def guess_from_motion(nlp, motion) -> np.ndarray:
     return np.clip(Z.T.reshape(-1), nlp.lbx, nlp.ubx)
 
 
-def _warm_start(nlp, prev: SolveResult, base: np.ndarray | None = None) -> np.ndarray:
-    """Initial guess of a window: the previous window's solution on the knots they share
-    (the overlap, same times), ``base`` (default the window's own nominal guess) after it."""
+def _warm_start(nlp, warm, base: np.ndarray | None = None) -> np.ndarray:
+    """Initial guess of a window: ``warm`` [(SolveResult, t_lo, t_hi)], each result on its
+    knots in (t_lo, t_hi] that the window shares (same times), ``base`` (default the window's
+    own nominal guess) elsewhere."""
     import pinocchio as pin
 
     P = nlp.problem
     K = P.n_knots
     nz = len(nlp.x0) // K
     Z = (nlp.x0 if base is None else base).reshape(K, nz).T.copy()
-    Zp = prev.x.reshape(len(prev.t), -1).T
     model = nlp.twin.model
     fr = nlp.tv_free
     dq_rows = nlp.x_blocks["dq"][0]
-    for k, t in enumerate(P.knots):
-        j = int(np.argmin(np.abs(prev.t - t)))
-        if abs(prev.t[j] - t) > 1e-9:
-            break
-        Z[:, k] = Zp[:, j]
-        Z[dq_rows, k] = pin.difference(model, nlp.q_nom[:, k], prev.q_reduced[j])[fr]
+    for prev, t_lo, t_hi in warm:
+        Zp = prev.x.reshape(len(prev.t), -1).T
+        for k, t in enumerate(P.knots):
+            if not t_lo < t <= t_hi:
+                continue
+            j = int(np.argmin(np.abs(prev.t - t)))
+            if abs(prev.t[j] - t) > 1e-9:
+                continue
+            Z[:, k] = Zp[:, j]
+            Z[dq_rows, k] = pin.difference(model, nlp.q_nom[:, k], prev.q_reduced[j])[fr]
     return np.clip(Z.T.reshape(-1), nlp.lbx, nlp.ubx)
 
 
 def _assemble(full, parts, stats, wall: float) -> SolveResult:
-    """One SolveResult over the dance from the windows' results kept up to their junctions."""
-    keep = [(r, slice(0, kj + (1 if idx == len(parts) - 1 else 0)))
-            for idx, (r, kj) in enumerate(parts)]
+    """One SolveResult over the dance from the parts ``(result, k_from, k_to)``: each result's
+    knots k_from..k_to-1, in order."""
+    keep = [(r, slice(ka, kb)) for r, ka, kb in parts]
     cat = {name: np.concatenate([getattr(r, name)[sl] for r, sl in keep])
            for name in ("t", "q", "q_reduced", "v", "a", "forces", "stance", "jerk")}
     if len(cat["t"]) != full.n_knots or np.abs(cat["t"] - full.knots).max() > 1e-9:
         raise RuntimeError("window grids do not match the dance's knot grid")
     first = parts[0][0]
     viol: dict[str, float] = {}
-    for r, _ in parts:
+    for r, _, _ in parts:
         for g, v in r.violations.items():
             viol[g] = max(viol.get(g, 0.0), v)
     costs: dict[str, float] = {}
-    for r, _ in parts:
+    for r, _, _ in parts:
         for g, v in r.cost_terms.items():
             costs[g] = costs.get(g, 0.0) + v
     stats = {**stats, "wall_s": wall, "n_windows": len(parts)}
+    rs = [r for r, _, _ in parts]
     res = dataclasses.replace(
-        first, problem=full, success=all(r.success for r, _ in parts),
-        solver_success=all(r.solver_success for r, _ in parts),
-        status=", ".join(sorted({r.status for r, _ in parts})),
-        iterations=sum(r.iterations for r, _ in parts), build_time=sum(r.build_time for r, _ in parts),
-        solve_time=sum(r.solve_time for r, _ in parts), violations=viol,
+        first, problem=full, success=all(r.success for r in rs),
+        solver_success=all(r.solver_success for r in rs),
+        status=", ".join(sorted({r.status for r in rs})),
+        iterations=sum(r.iterations for r in rs), build_time=sum(r.build_time for r in rs),
+        solve_time=sum(r.solve_time for r in rs), violations=viol,
         violated=sorted((g for g, v in viol.items() if v > first.tol_check), key=lambda g: -viol[g]),
-        cost=sum(r.cost for r, _ in parts), cost_terms=costs, x=np.zeros(0), best_x=None, stats=stats, **cat)
+        cost=sum(r.cost for r in rs), cost_terms=costs, x=np.zeros(0), best_x=None, stats=stats, **cat)
     return res
