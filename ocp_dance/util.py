@@ -24,3 +24,25 @@ def true_runs(mask: np.ndarray, inclusive: bool = False) -> list[tuple[int, int]
     if inclusive:
         stops = stops - 1
     return list(zip(starts.tolist(), stops.tolist()))
+
+
+def env_count(name: str) -> int | None:
+    """The positive integer in environment variable ``name``, or None if it is unset or empty.
+
+    Raises:
+        InputError: set to anything but a positive integer (names the variable).
+    """
+    import os
+
+    env = os.environ.get(name)
+    if not env:
+        return None
+    try:
+        n = int(env)
+    except ValueError:
+        n = 0
+    if n < 1:
+        from .errors import InputError
+
+        raise InputError("environment", name, f"a positive integer, got {env!r}")
+    return n

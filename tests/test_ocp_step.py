@@ -238,13 +238,14 @@ def three_steps(robot) -> TaskSequence:
 
 
 def alternating_steps(robot, n: int = 5) -> TaskSequence:
-    """n 12 cm steps forward, left and right in turn, with half-second stands between them."""
+    """n steps, left and right in turn, each landing 6 cm ahead of the other foot (landings are
+    on the support sole's frame), with half-second stands between them."""
     fy = robot.foot_y
-    tasks, t, x = [Stand(0.0, 0.6)], 0.6, {"left": 0.0, "right": 0.0}
+    tasks, t = [Stand(0.0, 0.6)], 0.6
     for i in range(n):
         foot = "left" if i % 2 == 0 else "right"
-        x[foot] += 0.12 if i else 0.06
-        tasks += [Step(foot, t, t + 0.5, [x[foot], fy if foot == "left" else -fy], 0.0, 0.0), Stand(t + 0.5, t + 1.0)]
+        tasks += [Step(foot, t, t + 0.5, [0.06, 2 * fy if foot == "left" else -2 * fy], 0.0, 0.0),
+                  Stand(t + 0.5, t + 1.0)]
         t += 1.0
     tasks[-1] = Stand(tasks[-1].t0, tasks[-1].t0 + 0.8)
     return TaskSequence("test", 200, tasks, {"left_sole": [0, fy, 0], "right_sole": [0, -fy, 0],
@@ -263,6 +264,15 @@ def test_plan_seams_need_a_step_of_each_foot(talos):
         assert a < start <= c1 <= j <= c2 < nxt[2]  # c1 in window i, c2 in window i+1, around the junction
         for foot in ("left", "right"):
             assert any(c1 < st.t0 < c2 for st in seq.steps if st.foot == foot)
+
+
+def test_windows_solved_apart_join_c2_through_their_seams(talos):
+    seq = alternating_steps(talos, 6)
+    r = solve_dance(talos, seq, window_s=4.0, overlap_s=2.0, workers=2)
+    kinds = [w["kind"] for w in r.stats["windows"]]
+    assert r.stats["workers"] == 2 and kinds.count("seam") == kinds.count("window") - 1 >= 1
+    assert r.success, r.summary()
+    _joins_are_c2_and_the_motion_passes(r, seq, talos)
 
 
 def test_windows_join_c2_and_meet_every_constraint(talos):

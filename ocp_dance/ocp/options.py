@@ -17,7 +17,7 @@
                          # ocp_dance.refine)
     execution_check = true  # false: no execution check
     workers = 1          # 1: the windows of a long dance one after the other, each from the
-                         # previous one's junction; N > 1 (experimental): solved apart on N
+                         # previous one's junction; N > 1: solved apart on N
                          # processes and joined by re-solved seams (ocp_dance.ocp.windows);
                          # 0: OCP_DANCE_WORKERS, else 1
     [ocp.weights]        # any field of ocp_dance.ocp.problem.Weights (units there)

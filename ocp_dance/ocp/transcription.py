@@ -812,16 +812,10 @@ def threads() -> int:
     process may use (at most 8)."""
     import os
 
-    env = os.environ.get("OCP_DANCE_THREADS")
-    if env:
-        try:
-            n = int(env)
-        except ValueError:
-            n = 0
-        if n < 1:
-            from ..errors import InputError
+    from ..util import env_count
 
-            raise InputError("environment", "OCP_DANCE_THREADS", f"a positive integer, got {env!r}")
+    n = env_count("OCP_DANCE_THREADS")
+    if n is not None:
         return n
     try:
         return max(1, min(8, len(os.sched_getaffinity(0))))

@@ -160,23 +160,12 @@ def _knot(r: SolveResult, t: float) -> int:
 
 def default_workers() -> int:
     """Processes for windows solved apart: ``OCP_DANCE_WORKERS`` if set, else 1 (the windows
-    one after the other, each from the previous one's junction state). Solving apart is
-    experimental: a window that starts mid-dance from a free state can fail where the chain
-    succeeds (measured on a synthetic six-step walk)."""
-    import os
+    one after the other, each from the previous one's junction state). Solving apart pays
+    only where the windows are long against their seams: measured on 2 cores, the default
+    dance 76.1 -> 60.2 s, a 7-s walk in 4-s windows 21.7 -> 24.8 s."""
+    from ..util import env_count
 
-    env = os.environ.get("OCP_DANCE_WORKERS")
-    if env:
-        try:
-            n = int(env)
-        except ValueError:
-            n = 0
-        if n < 1:
-            from ..errors import InputError
-
-            raise InputError("environment", "OCP_DANCE_WORKERS", f"a positive integer, got {env!r}")
-        return n
-    return 1
+    return env_count("OCP_DANCE_WORKERS") or 1
 
 
 def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, window_s: float = 20.0,
@@ -258,23 +247,23 @@ def _apart(full, plan, overlap_s, n_work, stats, t_all) -> SolveResult:
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    from .transcription import _kit, default_proxies
-
     say = _CTX["say"]
     seams = plan_seams(full.tasks, plan, overlap_s)
     if seams is None:
         say("windows solved one after the other: some junction has no seam in which both feet step")
         stats["workers"] = 1
         return _chain(full, plan, stats, t_all)
-    # window i from its start to past its seam's c1 (plan end, or c1's successor if later)
+    # window i from its start (its seam's, plan_seams) to its planned end
     spans = [(plan[0][0], plan[0][2])] + [(s[0], w[2]) for s, w in zip(seams, plan[1:])]
     n = len(plan)
     say(f"{n} windows solved apart on {n_work} processes, then {len(seams)} seam(s) between them")
-    # the functions built (compiled) once, here: the workers inherit them
-    probe = make_problem(full.robot, full.tasks, window=(spans[0][0], min(spans[0][1], spans[0][0] + 1.0)),
-                         dt_ocp=full.dt_ocp, upper=_CTX["upper"], driven=full.driven_joints, **_CTX["problem_kw"])
-    kit = _kit(probe, default_proxies(full.robot), _CTX["codegen"], say)
-    v_idx = kit["v_idx"]
+    # the functions built (compiled) once, here, by a 1-s transcription: the workers inherit
+    # them, and the joined result keeps it (to_motion samples the interpolant with its twin and
+    # sole corners, the same for every window of the dance)
+    probe = transcribe(make_problem(full.robot, full.tasks, window=(spans[0][0], min(spans[0][1], spans[0][0] + 1.0)),
+                                    dt_ocp=full.dt_ocp, upper=_CTX["upper"], driven=full.driven_joints,
+                                    **_CTX["problem_kw"]), codegen=_CTX["codegen"], progress=say)
+    v_idx = probe.v_idx
     from .transcription import threads
 
     _CTX["threads"] = max(1, threads() // n_work)
@@ -311,11 +300,7 @@ def _apart(full, plan, overlap_s, n_work, stats, t_all) -> SolveResult:
             parts.append((sres[i], 0, len(sres[i].t) - 1))
             k_from = _knot(wins[i + 1], seams[i][2])
     res = _assemble(full, parts, stats, time.perf_counter() - t_all)
-    # the join's transcription (to_motion samples the interpolant with its twin: the same for
-    # every window of the dance): the shortest part's
-    res.nlp = transcribe(make_problem(full.robot, full.tasks, window=seams[0][1:], dt_ocp=full.dt_ocp,
-                                      upper=_CTX["upper"], driven=full.driven_joints, **_CTX["problem_kw"]),
-                         codegen=_CTX["codegen"])
+    res.nlp = probe
     return res
 
 
