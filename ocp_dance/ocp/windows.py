@@ -162,7 +162,7 @@ def default_workers() -> int:
     """Processes for windows solved apart: ``OCP_DANCE_WORKERS`` if set, else 1 (the windows
     one after the other, each from the previous one's junction state). Solving apart pays
     only where the windows are long against their seams: measured on 2 cores, the default
-    dance 76.1 -> 60.2 s, a 7-s walk in 4-s windows 21.7 -> 24.8 s."""
+    dance 75.5 -> 66.0 s, a 7-s walk in 4-s windows 21.7 -> 24.8 s."""
     from ..util import env_count
 
     return env_count("OCP_DANCE_WORKERS") or 1
