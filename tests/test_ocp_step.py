@@ -19,7 +19,8 @@ import pytest
 from ocp_dance.evaluate import evaluate
 from ocp_dance.ocp.problem import Margins, knot_grid, make_problem
 from ocp_dance.ocp.solve import NoSolutionFound, solve, to_motion
-from ocp_dance.ocp.transcription import GROUPS, c2_displacement, transcribe
+from ocp_dance.ocp.terms import GROUPS, c2_displacement
+from ocp_dance.ocp.transcription import transcribe
 from ocp_dance.ocp.windows import plan_seams, plan_windows, solve_dance
 from ocp_dance.robots import load_robot
 from ocp_dance.tasks.model import Stand, Step, TaskSequence
@@ -319,7 +320,7 @@ def test_support_acceleration_is_the_baumgarte_of_the_sole_error(talos):
     from central differences of numeric Pinocchio placements. The dancer facing backwards
     (stance yaw 3 rad) is the case that mixing world-axis angular rates with the
     stance-frame orientation error gets wrong (it makes the roll/pitch damping negative)."""
-    from ocp_dance.ocp.transcription import BAUMGARTE_W
+    from ocp_dance.ocp.terms import BAUMGARTE_W
 
     P = make_problem(talos, one_step(talos, 0.2, yaw=3.0), window=(0.0, 2.0), dt_ocp=0.04, upper=waving_arms(talos))
     nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)
@@ -503,7 +504,7 @@ def test_joint_torque_rows_are_pinocchio_inverse_dynamics_minus_the_corner_force
     the forces from the ray weights), over ``(1 - margins.torque) effort``; at a random point in
     double support and in single support (the swing foot's forces are then bounded to zero by
     no_contact_force and do not enter the check)."""
-    from ocp_dance.ocp.transcription import plan_mu, pyramid_rays
+    from ocp_dance.ocp.terms import plan_mu, pyramid_rays
 
     P = make_problem(talos, one_step(talos, 0.2), window=(0.0, 2.0), dt_ocp=0.04, upper=waving_arms(talos))
     nlp = transcribe(P, coll_pairs=(), proxies=NO_PROXIES)

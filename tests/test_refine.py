@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from ocp_dance.ocp.problem import EMPHASIS, Margins, make_problem
-from ocp_dance.ocp.transcription import COST_TERMS, knee_flexion_min, transcribe
+from ocp_dance.ocp.terms import COST_TERMS, knee_flexion_min
+from ocp_dance.ocp.transcription import transcribe
 from ocp_dance.refine import ExecutionCriteria, check_execution, refine_by_execution
 from ocp_dance.robots import load_robot
 from ocp_dance.tasks.model import Stand, Step, TaskSequence

@@ -94,7 +94,7 @@ class Margins:
             millimetres of tracking error.
         friction: [-] fraction of the contact model's ``mu`` the corner forces may use: they lie
             in the pyramid inscribed in the cone of ``friction mu``
-            (:func:`~ocp_dance.ocp.transcription.plan_mu`), so a floor up to ``1 - friction``
+            (:func:`~ocp_dance.ocp.terms.plan_mu`), so a floor up to ``1 - friction``
             less grippy than the one planned for (the robustness suite's friction condition:
             0.8 mu) still holds every planned force. 1 plans on the contact model's own cone.
         yaw_friction: [-] fraction of the torsional friction limit ``mu f_z r_yaw`` (the robot's

@@ -22,7 +22,8 @@ from ..tasks.processors import task_trajectories
 from ..errors import OcpDanceError
 from ..motion import Motion
 from .problem import DanceProblem, _rpy_to_rot
-from .transcription import GRAVITY, Nlp, c2_displacement, plan_mu, pyramid_rays, transcribe
+from .terms import GRAVITY, c2_displacement, plan_mu, pyramid_rays
+from .transcription import Nlp, transcribe
 
 __all__ = ["NoSolutionFound", "SolveResult", "solve", "to_motion"]
 
@@ -77,7 +78,7 @@ class SolveResult:
             configurations; v, a (K, nv_t) twin tangent velocity / acceleration (driven rows
             from the spline); forces (K, 2, 4, 3) [N] corner forces (world axes);
             stance (K, 2, 3) [m, m, rad] solved stance poses; jerk (K, 6) [m/s^3, rad/s^3] the
-            root's jerk on the interval from each knot (:func:`~ocp_dance.ocp.transcription.c2_displacement`).
+            root's jerk on the interval from each knot (:func:`~ocp_dance.ocp.terms.c2_displacement`).
         x: (n_x,) the returned iterate (the solver's last iterate on failure).
         best_x, best_violation: the iterate of smallest constraint violation met during the
             solve and that violation (max over g and bounds).
@@ -306,7 +307,8 @@ def solve(problem_or_nlp: DanceProblem | Nlp, tol_check: float = 1e-6, derivativ
             f"with them (round {rounds})")
         t_b = time.perf_counter()
         prev = nlp
-        nlp = transcribe(P, coll_pairs=tuple(nlp.coll_pairs) + tuple(miss), proxies=nlp.proxies, codegen=nlp.codegen)
+        nlp = transcribe(P, coll_pairs=tuple(nlp.coll_pairs) + tuple(miss), proxies=nlp.proxies, codegen=nlp.codegen,
+                         groups=nlp.groups)
         build += time.perf_counter() - t_b
         xstart = xval
         warm = (np.asarray(sol["lam_x"]).reshape(-1), _carry_multipliers(prev, nlp, np.asarray(sol["lam_g"]).reshape(-1)))
@@ -375,7 +377,7 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
     """Sample the transcription's interpolant every ``dt`` [s] into a Motion (method "ocp").
 
     On [t_k, t_k+1] the free joints follow ``integrate(q_k, d(s))`` with the C2 displacement
-    :func:`~ocp_dance.ocp.transcription.c2_displacement`; the driven upper-body joints follow
+    :func:`~ocp_dance.ocp.terms.c2_displacement`; the driven upper-body joints follow
     their spline; the others are held at ``problem.q_upper_ref``. ``contact`` comes from the
     task processors on the dense grid; ``zmp_ref`` is the CoP of the solved corner forces and
     ``foot_force`` each sole's normal force, both linearly interpolated between knots.
