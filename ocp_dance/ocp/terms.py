@@ -352,8 +352,8 @@ def interval_context(st: Static, z, z1, qn0, qn1, hs, pm) -> SimpleNamespace:
 class Residual:
     """A named function of a stage context (``stage`` "knot" or "interval") whose rows
     constraint groups select. ``curvature=False``: the Lagrangian's Hessian leaves its second
-    derivatives out (inequalities whose multipliers are zero but where they bind, and whose
-    curvature dominated an iteration's cost)."""
+    derivatives out (an inexact Hessian, the constraints unchanged; each such residual below
+    says what measurement chose it)."""
 
     name: str
     stage: str
@@ -362,7 +362,14 @@ class Residual:
 
 
 _KR = lambda name, fn, curvature=True: Residual(name, "knot", fn, curvature)  # noqa: E731
-DYN = _KR("dyn", lambda c: c.dyn)
+# the Hessian leaves out the centroidal dynamics' curvature (the second derivatives of the
+# momentum rate in q, v, a): more than half of the per-knot Hessian's instructions (128k of
+# 276k on Talos), and its blocks couple every free q, v and a row, which MUMPS then fills. On
+# the default dance's 9 s excerpt (246 knots, one process) the solve took 13.4 s in 30
+# iterations without it against 21.7 s in 33 with it, at the same cost (4.8563 / 4.8560)
+# and violations (1e-8); the constraints themselves are unchanged. (Leaving out the
+# support_acceleration rows' curvature as well did not converge in 10 minutes.)
+DYN = _KR("dyn", lambda c: c.dyn, curvature=False)
 SOLE_ERR = (_KR("sole_err_l", lambda c: c.sole_sup[0]), _KR("sole_err_r", lambda c: c.sole_sup[1]))
 SOLE_VEL = (_KR("sole_vel_l", lambda c: c.sole_vel[0]), _KR("sole_vel_r", lambda c: c.sole_vel[1]))
 SOLE_ACC = (_KR("sole_acc_l", lambda c: c.sole_acc[0]), _KR("sole_acc_r", lambda c: c.sole_acc[1]))
