@@ -162,9 +162,9 @@ def test_unreachable_landing_fails_with_group_named(talos):
 def test_structured_derivatives_match_casadi_autodiff(talos):
     """The assembled exact Jacobian / Lagrangian Hessian equal CasADi's own (expanded SX
     AD of the whole NLP) at a random point, on a window containing lift-off and landing. The
-    Hessian leaves out, by design, the curvature of the zmp_midpoint, yaw_friction_midpoint,
-    joint_torque_limits and centroidal_dynamics rows: with their multipliers zero it is exact,
-    with any of them nonzero it differs."""
+    Hessian leaves out, by design, the curvature of the zmp_midpoint, yaw_friction_midpoint
+    and joint_torque_limits rows: with their multipliers zero it is exact, with any of them
+    nonzero it differs."""
     import casadi as ca
 
     p = make_problem(talos, one_step(talos, 0.25), window=(0.5, 1.3), dt_ocp=0.04)
@@ -175,16 +175,15 @@ def test_structured_derivatives_match_casadi_autodiff(talos):
     x = nlp.x0 + 0.05 * rng.standard_normal(nlp.x0.shape)
     lam_f = 0.7
     lam_g = rng.standard_normal(nlp.g.numel())
-    left_out = [nlp.g_groups[n] for n in ("zmp_midpoint", "yaw_friction_midpoint", "joint_torque_limits",
-                                          "centroidal_dynamics")]
-    assert all(sl.stop > sl.start for sl in left_out)
+    mid, yaw, tau = (nlp.g_groups[n] for n in ("zmp_midpoint", "yaw_friction_midpoint", "joint_torque_limits"))
+    assert mid.stop > mid.start and yaw.stop > yaw.start and tau.stop > tau.start
     lam_all = lam_g.copy()
-    for group in left_out:
+    for group in (mid, yaw, tau):
         lam_g[group] = 0.0
     H_ref = ca.DM(ref.get_function("nlp_hess_l")(x, [], lam_f, lam_g)).full()
     H = ca.DM(nlp.functions["hess_lag"](x, [], lam_f, lam_g)).full()
     assert np.abs(np.triu(H) - np.triu(H_ref)).max() <= 1e-9 * max(1.0, np.abs(H_ref).max())
-    for group in left_out:
+    for group in (mid, yaw, tau):
         lam_one = lam_g.copy()
         lam_one[group] = lam_all[group]
         H_with = ca.DM(ref.get_function("nlp_hess_l")(x, [], lam_f, lam_one)).full()

@@ -362,14 +362,14 @@ class Residual:
 
 
 _KR = lambda name, fn, curvature=True: Residual(name, "knot", fn, curvature)  # noqa: E731
-# the Hessian leaves out the centroidal dynamics' curvature (the second derivatives of the
-# momentum rate in q, v, a): more than half of the per-knot Hessian's instructions (128k of
-# 276k on Talos), and its blocks couple every free q, v and a row, which MUMPS then fills. On
-# the default dance's 9 s excerpt (246 knots, one process) the solve took 13.4 s in 30
-# iterations without it against 21.7 s in 33 with it, at the same cost (4.8563 / 4.8560)
-# and violations (1e-8); the constraints themselves are unchanged. (Leaving out the
-# support_acceleration rows' curvature as well did not converge in 10 minutes.)
-DYN = _KR("dyn", lambda c: c.dyn, curvature=False)
+# the centroidal dynamics keep their curvature in the Hessian. Without it (more than half of the
+# per-knot Hessian's instructions, 128k of 276k on Talos, and blocks that couple every free q, v
+# and a row, which MUMPS fills) the default dance's 9 s excerpt solved in 13.4 s and 30
+# iterations instead of 21.7 s and 33, at the same cost, but on the shared captures the
+# iterations grew on the Charleston (72 -> 99), the modern dance's plan needed a second
+# execution round (a different optimum, 5.1 mm of stabilized slip) and mct_dance's second
+# window did not converge in 300 iterations (96 with it); measured one solve per problem.
+DYN = _KR("dyn", lambda c: c.dyn)
 SOLE_ERR = (_KR("sole_err_l", lambda c: c.sole_sup[0]), _KR("sole_err_r", lambda c: c.sole_sup[1]))
 SOLE_VEL = (_KR("sole_vel_l", lambda c: c.sole_vel[0]), _KR("sole_vel_r", lambda c: c.sole_vel[1]))
 SOLE_ACC = (_KR("sole_acc_l", lambda c: c.sole_acc[0]), _KR("sole_acc_r", lambda c: c.sole_acc[1]))

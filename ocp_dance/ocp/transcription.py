@@ -589,7 +589,9 @@ def _kit(P: DanceProblem, proxies, codegen: bool, progress=None, groups=CONSTRAI
     mu = ca.SX.sym("mu", n_r)
     lag_k = sigma * ca.sum1(ct) + ca.dot(mu[:n_h], r_stack[:n_h])
     H_knot = ca.Function("H_knot", [z, par, sigma, mu], [ca.hessian(lag_k, z)[0]])
-    J_knot = ca.Function("J_knot", [z, par], [ca.jacobian(r_stack, z)])
+    # the Jacobian stacked residual by residual: CasADi's colouring of the whole stack took 198k
+    # instructions on Talos, the residuals' own 115k (same values to 5e-14)
+    J_knot = ca.Function("J_knot", [z, par], [ca.vertcat(*[ca.jacobian(e, z) for e in outs.values()])])
     G_knot = ca.Function("G_knot", [z, par], [ca.gradient(ca.sum1(ct), z)])
     # self-collision between the legs' proxy spheres: a function of its own over every pair
     # (independent of the screening, so compiled once per robot), applied only at the knots
