@@ -217,6 +217,15 @@ def test_colliding_landing_is_moved_and_meshes_stay_apart(talos):
     assert ev["zmp_margin_min_m"] >= 0.01
 
 
+def test_plan_windows_leaves_no_short_last_window(talos):
+    """A rest of the dance up to 1.25 window_s is one last window, not a window and a
+    1.5-s remainder that would cost a whole window's iterations."""
+    seq = alternating_steps(talos, 7)  # 7.9 s
+    plan = plan_windows(seq, 0.0, 7.9, window_s=3.0, overlap_s=0.5)
+    assert plan == [(0.0, 2.35, 3.35), (2.35, 4.35, 5.35), (4.35, 7.9, 7.9)]
+    assert max(b - a for a, _, b in plan) <= 1.25 * 3.0 + 1e-9
+
+
 def test_plan_windows_cuts_at_double_support(talos):
     seq = three_steps(talos)
     plan = plan_windows(seq, 0.0, 4.0, window_s=2.5, overlap_s=1.2)

@@ -38,6 +38,10 @@ def _double_support_times(tasks: TaskSequence) -> list[float]:
     return sorted(0.5 * (t.t0 + t.tf) for t in tasks.sequence if isinstance(t, Stand))
 
 
+#: a last window may be up to this many times ``window_s`` long rather than leave a short one
+LAST_WINDOW_STRETCH = 1.25
+
+
 def plan_windows(tasks: TaskSequence, t_start: float, t_end: float, window_s: float = 20.0,
                  overlap_s: float = 1.5) -> list[tuple[float, float, float]]:
     """Windows ``(start, junction, end)`` [s] covering [t_start, t_end].
@@ -46,15 +50,20 @@ def plan_windows(tasks: TaskSequence, t_start: float, t_end: float, window_s: fl
     i+1 starts at ``junction_i`` (the last window's junction is its end). Ends and junctions
     are STAND half times (knots of every grid, both feet down, away from contact switches),
     the end about ``window_s`` after the start, the junction about ``overlap_s`` before the
-    end. One window when the dance is shorter than ``window_s + overlap_s``.
+    end. The rest of the dance is one last window when it is at most ``window_s + overlap_s``
+    long, or at most :data:`LAST_WINDOW_STRETCH` x ``window_s``: IPOPT takes about 30
+    iterations per window whatever its length, so a short remainder window cost a whole
+    window's iterations (the 76-s doubled default dance: four windows of about 20 s and one of
+    6 s, 29 iterations for it).
     """
-    if t_end - t_start <= window_s + overlap_s:
+    last = max(window_s + overlap_s, LAST_WINDOW_STRETCH * window_s)
+    if t_end - t_start <= last:
         return [(t_start, t_end, t_end)]
     cands = np.array([b for b in _double_support_times(tasks) if t_start < b < t_end])
     out = []
     a = t_start
     while True:
-        if t_end - a <= window_s + overlap_s or not len(cands):
+        if t_end - a <= last or not len(cands):
             out.append((a, t_end, t_end))
             return out
         ends = cands[cands > a + overlap_s + 0.5]
