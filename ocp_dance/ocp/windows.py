@@ -52,9 +52,10 @@ def plan_windows(tasks: TaskSequence, t_start: float, t_end: float, window_s: fl
     the end about ``window_s`` after the start, the junction about ``overlap_s`` before the
     end. The rest of the dance is one last window when it is at most ``window_s + overlap_s``
     long, or at most :data:`LAST_WINDOW_STRETCH` x ``window_s``: IPOPT takes about 30
-    iterations per window whatever its length, so a short remainder window cost a whole
-    window's iterations (the 76-s doubled default dance: four windows of about 20 s and one of
-    6 s, 29 iterations for it).
+    iterations per window whatever its length, and a short remainder window paid them too (the
+    76-s doubled default dance: four windows of about 20 s and one of 6 s with 29 iterations;
+    now four, 167 -> 136 iterations, but those iterations were cheap: 2 % fewer
+    knot-iterations).
     """
     last = max(window_s + overlap_s, LAST_WINDOW_STRETCH * window_s)
     if t_end - t_start <= last:
