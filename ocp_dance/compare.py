@@ -96,7 +96,7 @@ def simulate_mode(motion, robot, mode: str):
 
     if mode not in SIM_MODES:
         raise ValueError(f"mode: expected one of {', '.join(SIM_MODES)}, got {mode!r}")
-    return run.simulate(motion, robot, stabilizer=(mode == "stabilizer"))
+    return run.simulate_once(motion, robot, stabilizer=(mode == "stabilizer"))
 
 
 # ------------------------------------------------------------------------------ series for figures
@@ -277,6 +277,9 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
             if run.motion is None:
                 sim_rows[method][mode] = {"status": "no motion"}
                 continue
+            from .sim.run import was_simulated
+
+            again = was_simulated(run.motion, prep.robot, mode == "stabilizer")  # by the OCP's execution check
             t0 = time.perf_counter()
             rep = simulate_mode(run.motion, prep.robot, mode)
             wall = time.perf_counter() - t0
@@ -285,7 +288,7 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
             sim_rows[method][mode] = {"status": "ok", "wall_s": wall, "report": rep.as_dict()}
             sub(f"{NAMES[method]} {mode.replace('_', ' ')}: "
                 + ("completed" if rep.completed else f"FELL at {rep.fall_t_s:.2f} s ({rep.fall_reason})")
-                + f" in {wall:.1f} s")
+                + (" (the execution check's run of this motion)" if again else f" in {wall:.1f} s"))
     robustness, timings["stress_s"] = run_stress_rows(runs, stress_trials, sub, jobs=stress_jobs)
 
     st("figures: zmp.png, trajectories.png, timeline.png")

@@ -66,11 +66,11 @@ def _merge(spans: list[tuple[float, float]]) -> list[tuple[float, float]]:
 
 def check_execution(motion, robot, criteria: ExecutionCriteria = ExecutionCriteria()) -> ExecutionCheck:
     """Execute ``motion`` in MuJoCo in each of ``criteria.modes`` and locate its failures."""
-    from .sim.run import simulate
+    from .sim.run import simulate_once
 
     modes, spans, bad_modes, excess = {}, [], 0, 0.0
     for mode in criteria.modes:
-        rep = simulate(motion, robot, stabilizer=(mode == "stabilizer"))
+        rep = simulate_once(motion, robot, stabilizer=(mode == "stabilizer"))
         fails = []
         if not rep.completed:
             fails.append({"t0_s": rep.fall_t_s - LEAD_S, "t1_s": rep.fall_t_s, "what": f"fell: {rep.fall_reason}"})

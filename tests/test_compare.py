@@ -282,7 +282,7 @@ def test_simulation_modes(monkeypatch):
     """Each mode calls the simulator with its stabilizer flag; an unknown mode is an error."""
     from ocp_dance.sim import run
 
-    monkeypatch.setattr(run, "simulate", lambda motion, robot, stabilizer=False: (motion, robot, stabilizer))
+    monkeypatch.setattr(run, "simulate_once", lambda motion, robot, stabilizer=False: (motion, robot, stabilizer))
     assert simulate_mode("m", "r", "open_loop") == ("m", "r", False)
     assert simulate_mode("m", "r", "stabilizer") == ("m", "r", True)
     with pytest.raises(ValueError):

@@ -90,3 +90,30 @@ def test_check_locates_a_fall_and_the_loop_keeps_the_round_that_executes(talos):
     # nothing executes: the best round is kept and every round logged
     res, m, log = refine_by_execution(res0, falling, talos, lambda e: (res0, falling), rounds=1, criteria=crit)
     assert m is falling and len(log) == 2 and not any(e["ok"] for e in log) and sum(e["kept"] for e in log) == 1
+
+
+def test_a_motion_is_executed_once_per_mode(talos):
+    """The execution check and the comparison execute the same Motion: the second run is the
+    first one's report (the simulation is deterministic), keyed on the Motion's content."""
+    pytest.importorskip("mujoco")
+    import copy
+    import json
+
+    from test_sim_run import motion_of
+
+    from ocp_dance.sim.run import simulate, simulate_once, was_simulated
+
+    t = np.arange(0.0, 0.6, 0.005)
+    m = motion_of(talos, t, np.tile(talos.standing_q(), (len(t), 1)))
+    assert not was_simulated(m, talos)
+    r1 = simulate_once(m, talos)
+    assert was_simulated(m, talos) and not was_simulated(m, talos, stabilizer=True)
+    m2 = copy.deepcopy(m)
+    assert simulate_once(m2, talos) is r1  # the same content
+    m2.q[50, 2] += 1e-3
+    assert not was_simulated(m2, talos)
+    def dump(r):  # every figure but the wall clock's
+        return json.dumps({k: v for k, v in r.as_dict().items() if k != "real_time_factor"}, sort_keys=True,
+                          default=str)
+
+    assert dump(simulate(m, talos)) == dump(r1)  # what a fresh execution gives

@@ -39,7 +39,7 @@ import numpy as np
 from ..util import planar_pose, wrap_angle
 from .model import SimModel, build_model, qpos_from_pinocchio
 
-__all__ = ["SimReport", "simulate"]
+__all__ = ["SimReport", "simulate", "simulate_once", "was_simulated"]
 
 # The fall rule (``fall_height``), the touch-down load (``load_fraction``) and the stabilizer's
 # gains below are ``robot.sim`` (:class:`~ocp_dance.simparams.SimParams`, the ``[sim]`` table).
@@ -397,3 +397,46 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         saturated_joints={n: float(c / max(len(terr), 1)) for n, c in zip(sim.joint_names, sat_j) if c > 0},
         contact=(sim.contact or robot.contact).as_dict(),
         series={k: np.asarray(v, float) for k, v in ser.items()})
+
+
+#: reports of :func:`simulate_once`, by (robot, the Motion's content, stabilizer); a few only
+_ONCE: dict = {}
+
+
+def _motion_digest(motion) -> str:
+    """sha256 of every field of a Motion (arrays by their bytes, the rest by repr)."""
+    import dataclasses
+    import hashlib
+
+    h = hashlib.sha256()
+    for f in dataclasses.fields(motion):
+        v = getattr(motion, f.name)
+        h.update(f.name.encode())
+        if isinstance(v, np.ndarray):
+            h.update(str((v.dtype, v.shape)).encode())
+            h.update(np.ascontiguousarray(v).tobytes())
+        else:
+            h.update(repr(v).encode())
+    return h.hexdigest()
+
+
+def _once_key(motion, robot, stabilizer: bool) -> tuple:
+    return (id(robot), robot.name, str(robot.urdf), _motion_digest(motion), bool(stabilizer))
+
+
+def was_simulated(motion, robot, stabilizer: bool = False) -> bool:
+    """Whether :func:`simulate_once` holds this Motion's report in that mode."""
+    return _once_key(motion, robot, stabilizer) in _ONCE
+
+
+def simulate_once(motion, robot, stabilizer: bool = False) -> SimReport:
+    """:func:`simulate` with its defaults (the robot's own model, no perturbation), run once per
+    process for a given Motion content, robot and mode: the simulation is deterministic, and the
+    OCP's execution check and the comparison's MuJoCo stage execute the same Motion (13 + 14 s
+    on the default dance). The report is shared: do not modify it."""
+    key = _once_key(motion, robot, stabilizer)
+    if key not in _ONCE:
+        if len(_ONCE) >= 8:
+            _ONCE.pop(next(iter(_ONCE)))
+        _ONCE[key] = (robot, simulate(motion, robot, stabilizer=stabilizer))  # robot: keeps id() valid
+    return _ONCE[key][1]
