@@ -109,7 +109,8 @@ def test_a_motion_is_executed_once_per_mode(talos):
     r1 = simulate_once(m, talos)
     assert was_simulated(m, talos) and not was_simulated(m, talos, stabilizer=True)
     m2 = copy.deepcopy(m)
-    assert simulate_once(m2, talos) is r1  # the same content
+    m2.stats = {"report": "filled in after the check"}
+    assert simulate_once(m2, talos) is r1  # the same content (stats are not read)
     m2.q[50, 2] += 1e-3
     assert not was_simulated(m2, talos)
     def dump(r):  # every figure but the wall clock's

@@ -404,12 +404,16 @@ _ONCE: dict = {}
 
 
 def _motion_digest(motion) -> str:
-    """sha256 of every field of a Motion (arrays by their bytes, the rest by repr)."""
+    """sha256 of every field of a Motion but ``stats`` (the run's report, which the simulation
+    does not read and which is filled in after the execution check): arrays by their bytes, the
+    rest by repr."""
     import dataclasses
     import hashlib
 
     h = hashlib.sha256()
     for f in dataclasses.fields(motion):
+        if f.name == "stats":
+            continue
         v = getattr(motion, f.name)
         h.update(f.name.encode())
         if isinstance(v, np.ndarray):
