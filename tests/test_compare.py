@@ -59,6 +59,7 @@ def short(tmp_path_factory):
     calls: list = []
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr("ocp_dance.sim.run.simulate", recording_simulate(calls))
+        mp.setattr("ocp_dance.sim.run._ONCE", {})  # no report of another test's identical motion
         code, out, err = run_cli("compare", prob, "--out", d / "out", "--stress-trials", STRESS_TRIALS)
     return {"dir": d / "out", "code": code, "stdout": out, "stderr": err, "calls": calls, "problem": prob}
 
@@ -260,6 +261,7 @@ def test_ocp_failure_is_recorded_and_compare_goes_on(tmp_path):
     calls: list = []
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr("ocp_dance.sim.run.simulate", recording_simulate(calls))
+        mp.setattr("ocp_dance.sim.run._ONCE", {})  # no report of another test's identical motion
         code, out, err = run_cli("compare", prob, "--out", tmp_path / "cmp", "--stress-trials", 0)
     assert code == 0, err
     data = json.loads((tmp_path / "cmp" / "compare.json").read_text())
