@@ -268,6 +268,8 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
 
     st("MuJoCo execution: " + ", ".join(m.replace("_", " ") for m in SIM_MODES) + " for each motion"
        + (f"; stress suite ({stress_trials} trials per condition, stabilizer)" if stress_trials > 0 else ""))
+    from .sim.run import was_simulated
+
     sims: dict[str, dict[str, Any]] = {}
     sim_rows: dict[str, dict[str, dict]] = {}
     timings["simulation_s"] = {}
@@ -277,8 +279,6 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
             if run.motion is None:
                 sim_rows[method][mode] = {"status": "no motion"}
                 continue
-            from .sim.run import was_simulated
-
             again = was_simulated(run.motion, prep.robot, mode == "stabilizer")  # by the OCP's execution check
             t0 = time.perf_counter()
             rep = simulate_mode(run.motion, prep.robot, mode)
