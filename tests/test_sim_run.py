@@ -172,3 +172,38 @@ def test_stabilizer_references_follow_the_measured_soles():
     plain = waist(pin.SE3.Identity())
     drift = waist(pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, np.radians(10.0)), np.array([0.0, 0.06, 0.0])))
     assert np.abs(drift - plain).max() < 0.002, np.abs(drift - plain).max()
+
+
+def test_step_references_are_the_interpolated_motion_and_shared_by_repeated_executions():
+    """_references: the servo targets at every simulation step are the Motion's joints linearly
+    interpolated (numpy.interp per joint is the reference) plus the velocity lead; the nearest
+    reference sample is the nearer one; a second execution of the same Motion on a perturbed
+    plant reuses them, another Motion does not."""
+    from ocp_dance.sim import run
+    from ocp_dance.sim.model import build_model
+
+    robot = load_robot("talos")
+    t = np.arange(0.0, 0.6 + 1e-9, 0.005)
+    Q, _, _ = base_shift(robot, t, 0.03 * np.sin(2 * np.pi * t / 0.6))
+    motion = motion_of(robot, t, Q)
+    sim = build_model(robot)
+    ex = run._references(motion, robot, sim, feedforward=False, stabilizer=False)
+    dt = float(sim.model.opt.timestep)
+    assert len(ex.T_s) == int(round(0.6 / dt)) + 1 and np.allclose(ex.T_s, np.arange(len(ex.T_s)) * dt)
+    pm = robot.model
+    jq = [pm.joints[pm.getJointId(n)].idx_q for n in sim.joint_names]
+    ref = np.stack([np.interp(ex.T_s, t, Q[:, j]) for j in jq], axis=1)
+    assert np.abs(ex.REF - ref).max() < 1e-12
+    vel = np.gradient(Q[:, jq], t, axis=0)
+    lead = np.stack([np.interp(ex.T_s, t, vel[:, c]) for c in range(len(jq))], axis=1) * (sim.kd / sim.kp)
+    assert np.abs(ex.CTRL - (ref + lead)).max() < 1e-12
+    near = np.abs(ex.T_s[:, None] - t[None, :]).argmin(axis=1)
+    tie = np.isclose(np.abs(ex.T_s - t[near]), 0.0025)  # half-way: either sample is the nearest
+    assert np.array_equal(ex.KN[~tie], near[~tie])
+    with pytest.raises(ValueError):
+        ex.CTRL[0, 0] = 1.0  # shared between executions: read-only
+    heavy = build_model(robot)
+    heavy.model.body_mass[1] *= 1.1  # the plant perturbed, the controller not
+    assert run._references(motion, robot, heavy, feedforward=False, stabilizer=False) is ex
+    other = motion_of(robot, t, Q[::-1].copy())
+    assert run._references(other, robot, sim, feedforward=False, stabilizer=False) is not ex

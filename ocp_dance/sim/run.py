@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -180,6 +181,77 @@ def _root_body(m) -> int:
     return int(m.jnt_bodyid[free[0]])
 
 
+#: the references of :func:`_references`, by Motion content, robot and controller; a few only
+_REFS: dict = {}
+
+
+def _references(motion, robot, sim: SimModel, feedforward: bool, stabilizer: bool) -> SimpleNamespace:
+    """What an execution computes from the Motion alone, once per Motion content, robot and
+    controller (the step, the gains the controller believes in, the force limits): the servo
+    targets at every simulation step (``CTRL``: the reference joints, linearly interpolated, with
+    the velocity lead and the feed-forward; ``REF``: the joints alone; ``KN``: the nearest
+    reference sample; ``T_s``: the step times), the feed-forward's torque ratio, the stabilizer's
+    waist-shift maps and centre-of-mass reference, the plan's planar sole poses. A stress suite
+    executes one Motion dozens of times with only the plant perturbed."""
+    import pinocchio as pin
+
+    dt = float(sim.model.opt.timestep)
+    key = (id(robot), robot.name, _motion_digest(motion), dt, sim.kp.tobytes(), sim.kd.tobytes(),
+           sim.effort.tobytes(), tuple(sim.joint_names), bool(feedforward), bool(stabilizer))
+    if key in _REFS:
+        return _REFS[key]
+    t_ref, Q = np.asarray(motion.t, float), np.asarray(motion.q, float)
+    pm = robot.model
+    jq = np.array([pm.joints[pm.getJointId(n)].idx_q for n in sim.joint_names])
+    ref_joints = Q[:, jq]
+    # The servo is PD on the position and the velocity error: MuJoCo's position actuator damps
+    # the joint's own velocity (-kv qdot), so its target is offset by (kv / kp) qdot_ref.
+    ref_vel = np.gradient(ref_joints, t_ref, axis=0) if len(t_ref) > 1 else np.zeros_like(ref_joints)
+    lead = sim.kd / sim.kp
+    if feedforward and len(t_ref) >= 3:
+        from .feedforward import feedforward_torques
+
+        tau_ff, _ = feedforward_torques(motion, robot)
+        jv = np.array([pm.joints[pm.getJointId(n)].idx_v - 6 for n in sim.joint_names])
+        ff = tau_ff[:, jv] / sim.kp  # the torque as a servo target offset
+        ratio = np.abs(tau_ff[:, jv]).max(axis=0) / np.where(sim.effort > 0, sim.effort, np.inf)
+        ff_ratio = (float(ratio.max()), sim.joint_names[int(np.argmax(ratio))])
+    else:
+        ff = np.zeros_like(ref_joints)
+        ff_ratio = (None, "")
+    com_ref = None
+    if stabilizer:
+        dcom = pm.createData()
+        com_ref = np.array([pin.centerOfMass(pm, dcom, q)[:2] for q in Q])
+    # the plan's planar sole poses at the reference samples (util.planar_pose, as the evaluator's)
+    data = pm.createData()
+    plan_sole = np.array([[planar_pose(robot.sole_placement(q, side, data)) for side in ("left", "right")] for q in Q])
+    # the references at every step, computed at once: the same element-wise arithmetic as an
+    # interpolation step by step, so the same values to the bit
+    n = int(round((t_ref[-1] - t_ref[0]) / dt))
+    T_s = t_ref[0] + np.arange(n + 1) * dt
+    if len(t_ref) > 1:
+        K = np.minimum(np.searchsorted(t_ref, T_s + 1e-12) - 1, len(t_ref) - 2)
+        W = np.clip((T_s - t_ref[K]) / (t_ref[K + 1] - t_ref[K]), 0.0, 1.0)[:, None]
+        KN = K + (W[:, 0] > 0.5)
+        REF = (1 - W) * ref_joints[K] + W * ref_joints[K + 1]
+        CTRL = REF + lead * ((1 - W) * ref_vel[K] + W * ref_vel[K + 1]) + ((1 - W) * ff[K] + W * ff[K + 1])
+    else:
+        KN = np.zeros(n + 1, int)
+        REF = np.repeat(ref_joints[:1], n + 1, axis=0)
+        CTRL = REF + lead * ref_vel[0] + ff[0]
+    ex = SimpleNamespace(t_ref=t_ref, Q=Q, T_s=T_s, KN=KN, REF=REF, CTRL=CTRL, ff_ratio=ff_ratio,
+                         shift_maps=_waist_shift_maps(robot, Q, sim) if stabilizer else None, com_ref=com_ref,
+                         plan_sole=plan_sole)
+    for v in vars(ex).values():
+        if isinstance(v, np.ndarray):
+            v.flags.writeable = False  # shared by every execution of the Motion
+    if len(_REFS) >= 4:
+        _REFS.pop(next(iter(_REFS)))
+    _REFS[key] = ex
+    return ex
+
+
 def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | None = None,
              series_dt: float = 0.01, feedforward: bool = True, stabilizer: bool = False,
              delay_s: float = 0.0, pushes=()) -> SimReport:
@@ -225,31 +297,12 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     ring, ring_i = None, 0  # the commands in flight (n_delay steps)
     push_list = [(float(tp), np.asarray(f, float).reshape(3), float(du)) for tp, f, du in pushes]
     root = _root_body(m) if push_list else None
-    t_ref, Q = np.asarray(motion.t, float), np.asarray(motion.q, float)
-    pm = robot.model
-    jq = np.array([pm.joints[pm.getJointId(n)].idx_q for n in sim.joint_names])
-    ref_joints = Q[:, jq]
-    # The servo is PD on the position and the velocity error: MuJoCo's position actuator damps
-    # the joint's own velocity (-kv qdot), so its target is offset by (kv / kp) qdot_ref.
-    ref_vel = np.gradient(ref_joints, t_ref, axis=0) if len(t_ref) > 1 else np.zeros_like(ref_joints)
-    lead = sim.kd / sim.kp
-    if feedforward and len(t_ref) >= 3:
-        from .feedforward import feedforward_torques
-
-        tau_ff, _ = feedforward_torques(motion, robot)
-        jv = np.array([pm.joints[pm.getJointId(n)].idx_v - 6 for n in sim.joint_names])
-        ff = tau_ff[:, jv] / sim.kp  # the torque as a servo target offset
-        ratio = np.abs(tau_ff[:, jv]).max(axis=0) / np.where(sim.effort > 0, sim.effort, np.inf)
-        ff_ratio = (float(ratio.max()), sim.joint_names[int(np.argmax(ratio))])
-    else:
-        ff = np.zeros_like(ref_joints)
-        ff_ratio = (None, "")
-    shift_maps = _waist_shift_maps(robot, Q, sim) if stabilizer else None
+    ex = _references(motion, robot, sim, feedforward, stabilizer)
+    t_ref, Q, pm = ex.t_ref, ex.Q, robot.model
+    ff_ratio, shift_maps, plan_sole = ex.ff_ratio, ex.shift_maps, ex.plan_sole
+    T_s, KN, REF, CTRL, com_ref = ex.T_s, ex.KN, ex.REF, ex.CTRL, ex.com_ref
     e_waist, err_f = np.zeros(2), np.zeros(2)
     anchor = np.zeros(3)  # (yaw, x, y): the plan's floor frame -> the measured one (see _anchor)
-    if stabilizer:
-        dcom = pm.createData()
-        com_ref = np.array([pin.centerOfMass(pm, dcom, q)[:2] for q in Q])
     d.qpos[:] = qpos_from_pinocchio(sim, robot, Q[0])
     if len(t_ref) > 1:
         v0 = pin.difference(pm, Q[0], Q[1]) / (t_ref[1] - t_ref[0])
@@ -260,9 +313,6 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         d.qvel[sim.dof_adr] = v0[jv]
     mujoco.mj_forward(m, d)
 
-    # the plan's planar sole poses at the reference samples (util.planar_pose, as the evaluator's)
-    data = pm.createData()
-    plan_sole = np.array([[planar_pose(robot.sole_placement(q, side, data)) for side in ("left", "right")] for q in Q])
     C = np.asarray(motion.contact, bool)
     sole_set = sim.sole_side  # the soles' point contacts: geom id -> side
     n = int(round((t_ref[-1] - t_ref[0]) / dt))
@@ -277,20 +327,23 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     P = robot.sim
     fall_height = P.fall_height if fall_height is None else float(fall_height)
     load = P.load_fraction * float(np.sum(m.body_mass)) * 9.81
-    force6 = np.zeros(6)
+    forces = np.zeros((64, 6))  # the floor contacts' forces of a step (grown when needed)
+    side_of = np.full(m.ngeom, -1)  # geom id -> sole side (0, 1), -1 for any other geom
+    for g, i in sole_set.items():
+        side_of[g] = i
     every = max(1, int(round(series_dt / dt)))
     ser = {"t": [], "zmp": [], "zmp_ref": [], "base": [], "sole": [], "sole_force": [], "waist_offset": []}
+    terr = np.empty((n + 1, len(sim.joint_names)))
+    n_done = 0
+    floor = sim.floor_geom
+    effort_sat = 0.999 * sim.effort
+    zref_all = motion.zmp_ref
     wall = time.perf_counter()
     for s in range(n + 1):
-        t = t_ref[0] + s * dt
-        k = min(int(np.searchsorted(t_ref, t + 1e-12) - 1), len(t_ref) - 2) if len(t_ref) > 1 else 0
-        w = (t - t_ref[k]) / (t_ref[k + 1] - t_ref[k]) if len(t_ref) > 1 else 0.0
-        w = min(max(w, 0.0), 1.0)
-        ref = (1 - w) * ref_joints[k] + w * ref_joints[k + 1] if len(t_ref) > 1 else ref_joints[0]
-        kn = k + (1 if w > 0.5 else 0)  # nearest reference sample
-        vref = (1 - w) * ref_vel[k] + w * ref_vel[k + 1] if len(t_ref) > 1 else ref_vel[0]
-        fk = (1 - w) * ff[k] + w * ff[k + 1] if len(t_ref) > 1 else ff[0]
-        d.ctrl[:] = ref + lead * vref + fk
+        t = float(T_s[s])
+        kn = int(KN[s])  # nearest reference sample
+        ref = REF[s]
+        d.ctrl[:] = CTRL[s]
         if shift_maps is not None:  # e_waist is in the floor's axes, the maps in the plan's
             d.ctrl[:] += shift_maps[kn] @ (_rot(anchor[0]).T @ e_waist)
         if n_delay:
@@ -307,30 +360,40 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
                     f_push += f
             d.xfrc_applied[root, :3] = f_push
         mujoco.mj_step(m, d)
-        terr.append(np.abs(d.qpos[sim.qpos_adr] - ref))
-        at_limit = np.abs(d.actuator_force) >= 0.999 * sim.effort
-        sat_j += at_limit
-        if np.any(at_limit):
+        np.abs(d.qpos[sim.qpos_adr] - ref, out=terr[s])
+        n_done = s + 1
+        at_limit = np.abs(d.actuator_force) >= effort_sat
+        if at_limit.any():
+            sat_j += at_limit
             sat += 1
         # contacts: anything but a sole on the floor is a fall; the soles' centre of pressure
         fz, mom, f_sole = 0.0, np.zeros(2), np.zeros((2, 3))
-        for c in range(d.ncon):
-            con = d.contact[c]
-            g1, g2 = int(con.geom1), int(con.geom2)
-            if sim.floor_geom not in (g1, g2):
-                continue
-            other = g2 if g1 == sim.floor_geom else g1
-            if other not in sole_set and fall_t is None:
-                fall_t, reason = t + dt, f"{m.geom(other).name or m.body(m.geom_bodyid[other]).name} touched the floor"
-            mujoco.mj_contactForce(m, d, c, force6)
-            f_world = con.frame.reshape(3, 3).T @ force6[:3]
-            fz += f_world[2]
-            mom += con.pos[:2] * f_world[2]
-            if other in sole_set:
-                f_sole[sole_set[other]] += f_world
+        if d.ncon:
+            cons = d.contact
+            geoms = cons.geom
+            on = np.flatnonzero((geoms == floor).any(axis=1))
+            if len(on):
+                others = np.where(geoms[on, 0] == floor, geoms[on, 1], geoms[on, 0])
+                sides = side_of[others]
+                if fall_t is None and (sides < 0).any():
+                    other = int(others[np.argmax(sides < 0)])
+                    fall_t, reason = t + dt, f"{m.geom(other).name or m.body(m.geom_bodyid[other]).name} touched the floor"
+                if len(on) > len(forces):
+                    forces = np.zeros((2 * len(on), 6))
+                F = forces[:len(on)]
+                for r, c in enumerate(on.tolist()):
+                    mujoco.mj_contactForce(m, d, c, F[r])
+                # each contact's force in world axes, summed in contact order (as a loop would)
+                fw = np.matmul(cons.frame[on].reshape(-1, 3, 3).transpose(0, 2, 1), F[:, :3, None])[:, :, 0]
+                fz = np.add.accumulate(fw[:, 2])[-1]
+                mom = np.add.accumulate(cons.pos[on, :2] * fw[:, 2:3], axis=0)[-1]
+                for i in (0, 1):
+                    mine = sides == i
+                    if mine.any():
+                        f_sole[i] = np.add.accumulate(fw[mine], axis=0)[-1]
         if fall_t is None and d.qpos[2] < fall_height * Q[kn][2]:
             fall_t, reason = t + dt, f"base at {d.qpos[2]:.3f} m, below {fall_height:g} of the planned {Q[kn][2]:.3f} m"
-        zref = motion.zmp_ref[kn] if motion.zmp_ref is not None else np.full(2, np.nan)
+        zref = zref_all[kn] if zref_all is not None else np.full(2, np.nan)
         # the soles' planar poses where the plan has them in contact (the anchor, slip and spin)
         poses = [_sole_pose(d, sim, i) if C[kn, i] else None for i in range(2)]
         if shift_maps is not None:
@@ -384,7 +447,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         if fall_t is not None:
             break
     wall = time.perf_counter() - wall
-    T = np.array(terr) if terr else np.zeros((1, 1))
+    T = terr[:n_done] if n_done else np.zeros((1, 1))
     dur = (fall_t if fall_t is not None else t_ref[-1]) - t_ref[0]
     return SimReport(
         completed=fall_t is None, fall_t_s=fall_t, fall_reason=reason, duration_s=float(t_ref[-1] - t_ref[0]),
@@ -392,9 +455,9 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         landing_err_max_m=max((x["err_m"] for x in landings), default=None),
         zmp_err_max_m=max(zerr) if zerr else None, zmp_err_rms_m=float(np.sqrt(np.mean(np.square(zerr)))) if zerr else None,
         tracking_err_max_rad=float(T.max()), tracking_err_rms_rad=float(np.sqrt(np.mean(T ** 2))),
-        saturation_fraction=sat / max(len(terr), 1), real_time_factor=float(dur / wall) if wall > 0 else float("inf"),
+        saturation_fraction=sat / max(n_done, 1), real_time_factor=float(dur / wall) if wall > 0 else float("inf"),
         landings=landings, contacts=contacts, torque_ratio_max=ff_ratio[0], torque_ratio_joint=ff_ratio[1],
-        saturated_joints={n: float(c / max(len(terr), 1)) for n, c in zip(sim.joint_names, sat_j) if c > 0},
+        saturated_joints={n: float(c / max(n_done, 1)) for n, c in zip(sim.joint_names, sat_j) if c > 0},
         contact=(sim.contact or robot.contact).as_dict(),
         series={k: np.asarray(v, float) for k, v in ser.items()})
 
