@@ -25,6 +25,7 @@ Conventions: SI units (m, rad); world z up; configurations are Pinocchio's
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -36,6 +37,7 @@ _LAMBDA0 = 1e-3      # initial LM damping [dimensionless, on J^T J]
 _LAMBDA_MIN = 1e-12
 _LAMBDA_MAX = 1e8
 _LIMIT_EPS = 1e-9    # [rad] tolerance of the joint-limit check
+_DIAG = np.diag_indices(6)
 
 
 def _leg_idx(robot, side: str) -> tuple[np.ndarray, np.ndarray]:
@@ -43,9 +45,25 @@ def _leg_idx(robot, side: str) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(robot.leg_q[i], int), np.asarray(robot.leg_v[i], int)
 
 
+def _norm(x: np.ndarray) -> float:
+    """``numpy.linalg.norm`` of a real vector (its very arithmetic, ``sqrt(x . x)``), without its
+    checks and conversions: the leg IK calls it millions of times on a dance."""
+    return math.sqrt(x.dot(x))
+
+
+try:  # the gufunc numpy.linalg.solve calls, without its wrapping (the same LAPACK call)
+    from numpy.linalg import _umath_linalg
+
+    def _solve6(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return _umath_linalg.solve1(A, b, signature="dd->d")
+except (ImportError, AttributeError):  # pragma: no cover - another numpy
+    _solve6 = np.linalg.solve
+
+
 def _sole_error(model, data, fid: int, offset: pin.SE3, target: pin.SE3, q: np.ndarray,
-                want_jac: bool, leg_v: np.ndarray):
-    """Error (6,), residuals (pos [m], rot [rad]) and optionally the (6, 6) error Jacobian."""
+                want_jac: bool, leg_v: np.ndarray, offset_inv_action: np.ndarray | None = None):
+    """Error (6,), residuals (pos [m], rot [rad]) and optionally the (6, 6) error Jacobian.
+    ``offset_inv_action``: ``offset.toActionMatrixInverse()``, if the caller holds it."""
     if want_jac:
         pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
     else:
@@ -53,13 +71,36 @@ def _sole_error(model, data, fid: int, offset: pin.SE3, target: pin.SE3, q: np.n
     oMc = pin.updateFramePlacement(model, data, fid) * offset
     dM = target.actInv(oMc)
     e = pin.log6(dM).vector
-    pos = float(np.linalg.norm(oMc.translation - target.translation))
-    rot = float(np.linalg.norm(pin.log3(target.rotation.T @ oMc.rotation)))
+    pos = _norm(oMc.translation - target.translation)
+    rot = _norm(pin.log3(target.rotation.T @ oMc.rotation))
     if not want_jac:
         return e, pos, rot, None
     Jf = pin.getFrameJacobian(model, data, fid, pin.LOCAL)            # (6, nv), sole frame
-    Jc = offset.toActionMatrixInverse() @ Jf[:, leg_v]                 # sole-centre frame
+    A = offset.toActionMatrixInverse() if offset_inv_action is None else offset_inv_action
+    Jc = A @ Jf[:, leg_v]                                              # sole-centre frame
     return e, pos, rot, pin.Jlog6(dM) @ Jc
+
+
+_LIMITS: dict = {}
+
+
+def _leg_limits(robot) -> dict[str, list[tuple[str, int, float, float]]]:
+    """Per side, (joint name, q index, lower, upper) of each leg joint's coordinates, read from the
+    model once per model (reading them per call copies the model's whole limit vectors)."""
+    model = robot.model
+    hit = _LIMITS.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    lo_all, hi_all = model.lowerPositionLimit, model.upperPositionLimit
+    out = {}
+    for side in SIDES:
+        rows = []
+        for jname in robot.leg_joints[side]:
+            jnt = model.joints[model.getJointId(jname)]
+            rows += [(jname, k, lo_all[k], hi_all[k]) for k in range(jnt.idx_q, jnt.idx_q + jnt.nq)]
+        out[side] = rows
+    _LIMITS[id(model)] = (model, out)
+    return out
 
 
 def solve_legs(
@@ -109,20 +150,24 @@ def solve_legs(
         lq, lv = _leg_idx(robot, side)
         fid = robot.sole_frame_ids[i]
         offset = pin.SE3(np.eye(3), np.asarray(robot.sole_offsets[i], float))
-        e, pos, rot, J = _sole_error(model, data, fid, offset, target, q, True, lv)
+        A_off = offset.toActionMatrixInverse()
+        e, pos, rot, J = _sole_error(model, data, fid, offset, target, q, True, lv, A_off)
         cost = float(e @ e)
         best = (cost, q[lq].copy(), pos, rot)
         lam = _LAMBDA0
         it = 0
+        full = np.zeros(model.nv)
         while it < max_iter and not (pos < tol and rot < tol):
             it += 1
             H = J.T @ J
             g = J.T @ e
-            dv = np.linalg.solve(H + lam * (np.diag(np.diag(H)) + 1e-9 * np.eye(6)), -g)
-            full = np.zeros(model.nv)
+            # H + lam (diag(H) + 1e-9 I), written on the diagonal (the same values)
+            M = H.copy()
+            M[_DIAG] += lam * (H[_DIAG] + 1e-9)
+            dv = _solve6(M, -g)
             full[lv] = dv
             q_new = pin.integrate(model, q, full)
-            e_n, pos_n, rot_n, J_n = _sole_error(model, data, fid, offset, target, q_new, True, lv)
+            e_n, pos_n, rot_n, J_n = _sole_error(model, data, fid, offset, target, q_new, True, lv, A_off)
             cost_n = float(e_n @ e_n)
             if cost_n < cost:
                 q, e, pos, rot, J, cost = q_new, e_n, pos_n, rot_n, J_n, cost_n
@@ -141,12 +186,9 @@ def solve_legs(
     info["converged"] = all(info["converged_side"].values())
     viol = []
     for side in feet:
-        for jname in robot.leg_joints[side]:
-            jnt = model.joints[model.getJointId(jname)]
-            for k in range(jnt.idx_q, jnt.idx_q + jnt.nq):
-                lo, hi = model.lowerPositionLimit[k], model.upperPositionLimit[k]
-                if not lo - _LIMIT_EPS <= q[k] <= hi + _LIMIT_EPS:
-                    viol.append((jname, float(q[k]), float(lo), float(hi)))
+        for jname, k, lo, hi in _leg_limits(robot)[side]:
+            if not lo - _LIMIT_EPS <= q[k] <= hi + _LIMIT_EPS:
+                viol.append((jname, float(q[k]), float(lo), float(hi)))
     info["within_limits"] = not viol
     info["limit_violations"] = viol
     margin = robot.execution.theta_s if knee_margin is None else float(knee_margin)
