@@ -238,7 +238,9 @@ def cmd_compare(args) -> int:
     out = Path(args.out) if args.out else Path("results") / prob.name
     if args.stress_trials < 0:
         raise OcpDanceError(f"--stress-trials: expected a whole number >= 0, got {args.stress_trials}")
-    cmp = run_compare(prob, out, progress=_say, stress_trials=args.stress_trials)
+    if args.jobs < 1:
+        raise OcpDanceError(f"--jobs: expected a whole number >= 1, got {args.jobs}")
+    cmp = run_compare(prob, out, progress=_say, stress_trials=args.stress_trials, stress_jobs=args.jobs, jobs=args.jobs)
     for line in summary_lines(cmp):
         _say(line)
     return 0
@@ -294,7 +296,8 @@ def cmd_demo(args) -> int:
     if args.stress_trials < 0:
         raise OcpDanceError(f"--stress-trials: expected a whole number >= 0, got {args.stress_trials}")
     cmp = run_compare(dataclasses.replace(prob, capture=str(paths["c3d"].resolve())), out, progress=_say,
-                      stages=stages, truth=truth, stress_trials=args.stress_trials, stress_jobs=min(2, os.cpu_count() or 1))
+                      stages=stages, truth=truth, stress_trials=args.stress_trials, stress_jobs=min(2, os.cpu_count() or 1),
+                      jobs=min(2, os.cpu_count() or 1))
     stages("recognition against the ground truth")
     rec = cmp.prep.recognition
     tasks = out / "tasks.json"
@@ -370,6 +373,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default results/<problem name>)")
     p.add_argument("--stress-trials", type=int, default=20,
                    help="trials per condition of the robustness suite with the stabilizer, per method (default 20; 0: skip)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="processes (default 1; 2 or more: the baseline's generation, MuJoCo runs and stress suite in a "
+                        "process of their own beside the OCP's, and the stress trials on that many; the results do not "
+                        "depend on it)")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("evaluate", help="evaluate a motion.npz (the shared evaluator)")

@@ -40,7 +40,7 @@ FORMAT = "ocp-dance/compare@1"
 #: MuJoCo execution modes: open loop, and with the paper's §6.5 ZMP stabilizer
 SIM_MODES = ("open_loop", "stabilizer")
 #: number of numbered progress stages of :func:`run_compare`
-N_STAGES = 6
+N_STAGES = 5
 #: the stress suite's seed, the same for both methods
 STRESS_SEED = 0
 NAMES = {"baseline": "baseline", "ocp": "OCP"}
@@ -200,33 +200,152 @@ def _summary(run: RunResult) -> dict:
             "solve_s": r.get("timings_s", {}).get("solve_s")}
 
 
-def run_stress_rows(runs: dict[str, RunResult], trials: int, sub: Callable[[str], None], jobs: int = 1) -> tuple[dict, dict]:
+def simulate_run(run: RunResult, robot, sub: Callable[[str], None]) -> tuple[dict, dict, dict]:
+    """Execute one method's Motion in every mode of :data:`SIM_MODES`: (mode -> SimReport,
+    mode -> ``compare.json`` row, mode -> wall time [s])."""
+    from .sim.run import was_simulated
+
+    sims, rows, walls = {}, {}, {}
+    for mode in SIM_MODES:
+        if run.motion is None:
+            rows[mode] = {"status": "no motion"}
+            continue
+        again = was_simulated(run.motion, robot, mode == "stabilizer")  # by the OCP's execution check
+        t0 = time.perf_counter()
+        rep = simulate_mode(run.motion, robot, mode)
+        wall = time.perf_counter() - t0
+        walls[mode], sims[mode] = wall, rep
+        rows[mode] = {"status": "ok", "wall_s": wall, "report": rep.as_dict()}
+        sub(f"{NAMES[run.method]} {mode.replace('_', ' ')}: "
+            + ("completed" if rep.completed else f"FELL at {rep.fall_t_s:.2f} s ({rep.fall_reason})")
+            + (" (the execution check's run of this motion)" if again else f" in {wall:.1f} s"))
+    return sims, rows, walls
+
+
+def stress_row(run: RunResult, trials: int, sub: Callable[[str], None], jobs: int = 1) -> tuple[dict, float | None]:
     """The stress suite (:func:`~ocp_dance.sim.stress.run_stress`, with the stabilizer, seed
-    :data:`STRESS_SEED`) on each method's motion: the ``robustness`` entry of ``compare.json`` and
-    the wall time per method."""
-    from .sim.stress import CONDITIONS, run_stress
+    :data:`STRESS_SEED`) on one method's Motion: its entry in ``robustness.methods`` and its wall
+    time (None without a motion)."""
+    from .sim.stress import run_stress
+
+    if run.motion is None:
+        return {"status": "no motion"}, None
+    t0 = time.perf_counter()
+    rep = run_stress(run.motion, trials=trials, seed=STRESS_SEED, stabilizer=True, jobs=jobs,
+                     motion_path=str(run.paths.get("motion", "")) or None)
+    wall = time.perf_counter() - t0
+    sub(f"{NAMES[run.method]} stress ({trials} trials per condition, stabilizer): "
+        + ", ".join(f"{c} {100 * r.survival:.0f} %" for c, r in rep.conditions.items()) + f" in {wall:.1f} s")
+    return {"status": "ok", **rep.as_dict()}, wall
+
+
+def _robustness_head(trials: int) -> dict:
+    from .sim.stress import CONDITIONS
 
     if trials <= 0:
-        return {"trials": 0, "status": "not run (--stress-trials 0)", "methods": {}}, {}
-    rows: dict[str, Any] = {"trials": trials, "seed": STRESS_SEED, "stabilizer": True, "conditions": list(CONDITIONS),
-                            "methods": {}}
-    walls = {}
+        return {"trials": 0, "status": "not run (--stress-trials 0)", "methods": {}}
+    return {"trials": trials, "seed": STRESS_SEED, "stabilizer": True, "conditions": list(CONDITIONS), "methods": {}}
+
+
+def run_stress_rows(runs: dict[str, RunResult], trials: int, sub: Callable[[str], None], jobs: int = 1) -> tuple[dict, dict]:
+    """:func:`stress_row` of each method's motion: the ``robustness`` entry of ``compare.json``
+    and the wall time per method."""
+    rows, walls = _robustness_head(trials), {}
+    if trials <= 0:
+        return rows, walls
     for method, run in runs.items():
-        if run.motion is None:
-            rows["methods"][method] = {"status": "no motion"}
-            continue
-        t0 = time.perf_counter()
-        rep = run_stress(run.motion, trials=trials, seed=STRESS_SEED, stabilizer=True, jobs=jobs,
-                         motion_path=str(run.paths.get("motion", "")) or None)
-        walls[method] = time.perf_counter() - t0
-        rows["methods"][method] = {"status": "ok", **rep.as_dict()}
-        sub(f"{NAMES[method]} stress ({trials} trials per condition, stabilizer): "
-            + ", ".join(f"{c} {100 * r.survival:.0f} %" for c, r in rep.conditions.items()) + f" in {walls[method]:.1f} s")
+        rows["methods"][method], wall = stress_row(run, trials, sub, jobs)
+        if wall is not None:
+            walls[method] = wall
     return rows, walls
 
 
+@dataclass
+class Lane:
+    """One method's part of a comparison: its run, its MuJoCo executions and its stress suite."""
+
+    run: RunResult
+    sims: dict = field(default_factory=dict)
+    sim_rows: dict = field(default_factory=dict)
+    sim_walls: dict = field(default_factory=dict)
+    stress: dict | None = None
+    stress_wall: float | None = None
+
+
+def run_lane(method: str, prob, out: Path, prep, sub: Callable[[str], None], stress_trials: int, stress_jobs: int,
+             **kw) -> Lane:
+    """Generate ``method``'s motion (:func:`~ocp_dance.runs.run_method`), execute it in every mode
+    (:func:`simulate_run`), then run its stress suite (:func:`stress_row`, if ``stress_trials``)."""
+    run = run_method(method, prob, out / method, prep=prep, progress=sub, **kw)
+    if not run.ok:
+        sub(f"{NAMES[method]} FAILED: {run.error}; the comparison goes on without its motion")
+    lane = Lane(run)
+    lane.sims, lane.sim_rows, lane.sim_walls = simulate_run(run, prep.robot, sub)
+    if stress_trials > 0:
+        lane.stress, lane.stress_wall = stress_row(run, stress_trials, sub, stress_jobs)
+    return lane
+
+
+def _lane_child(conn, args: tuple, kw: dict) -> None:
+    """A forked process's :func:`run_lane`: its progress lines, then the Lane (or the error)."""
+    try:
+        lane = run_lane(*args[:3], args[3], lambda m: conn.send(("line", m)), *args[4:], **kw)
+        conn.send(("lane", lane))
+    except BaseException as e:  # noqa: BLE001 - reported to the parent, which goes on
+        conn.send(("error", f"{type(e).__name__}: {e}"))
+    finally:
+        conn.close()
+
+
+class LaneProcess:
+    """:func:`run_lane` in a forked process while this one works on: its progress lines reach
+    ``sub`` as they come (a relay thread), :meth:`join` returns its Lane. A process that dies or
+    raises gives a failed Lane (the comparison goes on without that motion)."""
+
+    def __init__(self, method: str, prob, out: Path, prep, sub: Callable[[str], None], stress_trials: int, **kw):
+        import multiprocessing as mp
+        import threading
+
+        ctx = mp.get_context("fork")  # the prepared dance is inherited, not pickled
+        self.method, self.out, self.sub = method, out, sub
+        self.result: tuple[str, Any] | None = None
+        parent, child = ctx.Pipe(duplex=False)
+        self.proc = ctx.Process(target=_lane_child, args=(child, (method, prob, out, prep, stress_trials, 1), kw),
+                                name=f"ocp-dance {method}")
+        self.proc.start()
+        child.close()
+        self.relay = threading.Thread(target=self._relay, args=(parent,), daemon=True)
+        self.relay.start()
+
+    def _relay(self, conn) -> None:
+        try:
+            while True:
+                kind, x = conn.recv()
+                if kind == "line":
+                    self.sub(x)
+                else:
+                    self.result = (kind, x)
+                    return
+        except EOFError:
+            self.result = ("error", "its process ended without a result (killed or crashed)")
+        finally:
+            conn.close()
+
+    def join(self) -> Lane:
+        self.relay.join()
+        self.proc.join()
+        kind, x = self.result or ("error", "no result")
+        if kind == "lane":
+            return x
+        err = f"{NAMES[self.method]} in its own process: {x}"
+        self.sub(f"{NAMES[self.method]} FAILED: {err}; the comparison goes on without its motion")
+        run = RunResult(self.method, self.out / self.method, 1, {}, error=err)
+        return Lane(run, sim_rows={m: {"status": "no motion"} for m in SIM_MODES},
+                    stress={"status": "no motion"})
+
+
 def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = _print, stages: Stages | None = None,
-                truth=None, stress_trials: int = 20, stress_jobs: int = 1) -> Comparison:
+                truth=None, stress_trials: int = 20, stress_jobs: int = 1, jobs: int = 1) -> Comparison:
     """Recognize once, run both methods, simulate each Motion in every mode, write the comparison.
 
     Args:
@@ -238,12 +357,16 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
         truth: the synthetic dancer's ground truth (whole dance) for the timeline, or None
             (then regenerated for a synthetic capture).
         stress_trials: trials per condition of the robustness suite on each motion (0: skipped).
-        stress_jobs: its worker processes.
+        stress_jobs: its worker processes (the OCP's; the baseline's one when ``jobs`` > 1).
+        jobs: 2 or more: the baseline's lane (generation, MuJoCo, stress) in a forked process
+            while this one runs the OCP's (not when the OCP warm-starts from the baseline's
+            motion); the results are the same as one after the other.
 
     Returns:
         :class:`Comparison`. Input errors raise :class:`~ocp_dance.errors.OcpDanceError`;
         a failed method or a fall does not.
     """
+    from .ocp.options import ocp_options
     from .pipeline import prepare
 
     out = Path(out)
@@ -257,39 +380,35 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
     prep = prepare(prob, progress=sub)
     timings["prepare_s"] = time.perf_counter() - t0
 
-    runs: dict[str, RunResult] = {}
-    for method in METHODS:
-        st(f"{NAMES[method]}: generation -> {out / method}")
-        kw = {"baseline_motion": runs["baseline"].motion} if method == "ocp" and "baseline" in runs else {}
-        runs[method] = run_method(method, prob, out / method, prep=prep, progress=sub, **kw)
-        if not runs[method].ok:
-            sub(f"{NAMES[method]} FAILED: {runs[method].error}; the comparison goes on without its motion")
-        timings[method] = {k: v for k, v in runs[method].timings.items() if k != "prepare_s"}
-
-    st("MuJoCo execution: " + ", ".join(m.replace("_", " ") for m in SIM_MODES) + " for each motion"
-       + (f"; stress suite ({stress_trials} trials per condition, stabilizer)" if stress_trials > 0 else ""))
-    from .sim.run import was_simulated
-
-    sims: dict[str, dict[str, Any]] = {}
-    sim_rows: dict[str, dict[str, dict]] = {}
-    timings["simulation_s"] = {}
+    what = "generation, MuJoCo execution (" + ", ".join(m.replace("_", " ") for m in SIM_MODES) + ")" + (
+        f", stress suite ({stress_trials} trials per condition, stabilizer)" if stress_trials > 0 else "")
+    apart = jobs > 1 and ocp_options(prob.tables.get("ocp"), prob.path).warm_start != "baseline"
+    lanes: dict[str, Lane] = {}
+    if apart:
+        st(f"baseline, in a process of its own: {what} -> {out / 'baseline'}")
+        other = LaneProcess("baseline", prob, out, prep, lambda m: sub(f"[baseline] {m}"), stress_trials)
+        st(f"OCP, at the same time: {what} -> {out / 'ocp'}")
+        lanes["ocp"] = run_lane("ocp", prob, out, prep, lambda m: sub(f"[OCP] {m}"), stress_trials, stress_jobs)
+        lanes = {"baseline": other.join(), **lanes}
+    else:
+        for method in METHODS:
+            st(f"{NAMES[method]}: {what} -> {out / method}")
+            kw = {"baseline_motion": lanes["baseline"].run.motion} if method == "ocp" and "baseline" in lanes else {}
+            lanes[method] = run_lane(method, prob, out, prep, sub, stress_trials, stress_jobs, **kw)
+    runs = {m: lanes[m].run for m in METHODS}
     for method, run in runs.items():
-        sims[method], sim_rows[method], timings["simulation_s"][method] = {}, {}, {}
-        for mode in SIM_MODES:
-            if run.motion is None:
-                sim_rows[method][mode] = {"status": "no motion"}
-                continue
-            again = was_simulated(run.motion, prep.robot, mode == "stabilizer")  # by the OCP's execution check
-            t0 = time.perf_counter()
-            rep = simulate_mode(run.motion, prep.robot, mode)
-            wall = time.perf_counter() - t0
-            timings["simulation_s"][method][mode] = wall
-            sims[method][mode] = rep
-            sim_rows[method][mode] = {"status": "ok", "wall_s": wall, "report": rep.as_dict()}
-            sub(f"{NAMES[method]} {mode.replace('_', ' ')}: "
-                + ("completed" if rep.completed else f"FELL at {rep.fall_t_s:.2f} s ({rep.fall_reason})")
-                + (" (the execution check's run of this motion)" if again else f" in {wall:.1f} s"))
-    robustness, timings["stress_s"] = run_stress_rows(runs, stress_trials, sub, jobs=stress_jobs)
+        timings[method] = {k: v for k, v in run.timings.items() if k != "prepare_s"}
+    sims = {m: ln.sims for m, ln in lanes.items()}
+    sim_rows = {m: ln.sim_rows for m, ln in lanes.items()}
+    timings["simulation_s"] = {m: ln.sim_walls for m, ln in lanes.items()}
+    robustness = _robustness_head(stress_trials)
+    timings["stress_s"] = {}
+    if stress_trials > 0:
+        for m, ln in lanes.items():
+            robustness["methods"][m] = ln.stress
+            if ln.stress_wall is not None:
+                timings["stress_s"][m] = ln.stress_wall
+    timings["methods_apart"] = apart
 
     st("figures: zmp.png, trajectories.png, timeline.png")
     t0 = time.perf_counter()
@@ -585,6 +704,9 @@ def markdown(data: dict) -> str:
         if m in T.get("stress_s", {}):
             lines.append(f"| {NAMES[m]}: stress suite | {T['stress_s'][m]:.1f} |")
     lines += [f"| figures | {T['figures_s']:.1f} |", f"| total | {T['total_s']:.1f} |", ""]
+    if T.get("methods_apart"):
+        lines += ["The baseline's rows ran in a process of their own at the same time as the OCP's: the total is "
+                  "less than the sum.", ""]
     return "\n".join(lines)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -127,8 +128,8 @@ def test_demo_outside_the_repo(tmp_path, capsys, monkeypatch):
 
     seen = {}
 
-    def fake_compare(prob, out, progress=None, stages=None, truth=None, stress_trials=20, stress_jobs=1):
-        seen.update(prob=prob, out=out, truth=truth, stress_trials=stress_trials)
+    def fake_compare(prob, out, progress=None, stages=None, truth=None, stress_trials=20, stress_jobs=1, jobs=1):
+        seen.update(prob=prob, out=out, truth=truth, stress_trials=stress_trials, jobs=jobs)
         for _ in range(compare.N_STAGES):
             stages("compare stage")
         rec = recognize(load_capture(prob.capture), prob.thresholds, prob.markers)
@@ -144,6 +145,7 @@ def test_demo_outside_the_repo(tmp_path, capsys, monkeypatch):
     assert seen["prob"].capture.endswith("synth_seed1.c3d") and seen["prob"].seed == 1 and seen["out"].name == "demo"
     assert seen["truth"] is not None and len(seen["truth"].steps) == 40
     assert seen["stress_trials"] == 2  # a short look at the robustness section (compare: 20)
+    assert seen["jobs"] == min(2, os.cpu_count() or 1)  # the methods side by side where there are 2 cores
     for i in range(1, compare.N_STAGES + 4):
         assert f"[{i}/{compare.N_STAGES + 3}]" in stdout
     for f in ("synth_seed1.c3d", "synth_seed1_truth.json", "tasks.json", "recognition_vs_truth.json", "compare.md"):

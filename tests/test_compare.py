@@ -137,12 +137,42 @@ def test_compare_writes_both_methods_and_modes(short):
         assert t[m]["generation_s"] > 0 and t[m]["evaluation_s"] > 0
         assert set(t["simulation_s"][m]) == set(SIM_MODES)
     out = short["stdout"]
-    for i in range(1, 7):
-        assert f"[{i}/6]" in out
+    for i in range(1, 6):
+        assert f"[{i}/5]" in out
     assert t["stress_s"]["baseline"] > 0 and t["stress_s"]["ocp"] > 0
     files_line = next(line for line in out.splitlines() if line.startswith("files:"))
     for f in ("compare.md", "compare.json", "zmp.png", "trajectories.png", "timeline.png"):
         assert f in files_line
+
+
+def _without_clocks(x):
+    """compare.json content without what a clock measures (wall times, real-time factors, build
+    and solve times) or where the run wrote (paths)."""
+    if isinstance(x, dict):
+        return {k: _without_clocks(v) for k, v in x.items()
+                if not (k.endswith("wall_s") or k in ("real_time_factor", "timings_s", "build_s", "solve_s", "files")
+                        or (k in ("motion", "motion_path") and isinstance(v, str)))}
+    if isinstance(x, list):
+        return [_without_clocks(v) for v in x]
+    return x
+
+
+def test_methods_side_by_side_give_the_same_comparison(short, tmp_path):
+    """`compare --jobs 2`: the baseline's lane (generation, MuJoCo, stress) in a process of its
+    own beside the OCP's gives the sequential comparison's every figure; its progress lines are
+    relayed, marked with the method."""
+    code, out, err = run_cli("compare", short["problem"], "--out", tmp_path / "out", "--stress-trials", STRESS_TRIALS,
+                             "--jobs", 2)
+    assert code == 0, err
+    seq = json.loads((short["dir"] / "compare.json").read_text())
+    par = json.loads((tmp_path / "out" / "compare.json").read_text())
+    assert par["timings_s"]["methods_apart"] and not seq["timings_s"]["methods_apart"]
+    for key in ("methods", "robustness", "recognition"):
+        assert _without_clocks(par[key]) == _without_clocks(seq[key]), key
+    assert "[baseline] " in out and "[OCP] " in out and "in a process of its own" in out
+    assert "at the same time as the OCP's" in (tmp_path / "out" / "compare.md").read_text()
+    for m in METHODS:
+        assert (tmp_path / "out" / m / "motion.npz").is_file()
 
 
 def test_table_shows_the_json_values(short):
