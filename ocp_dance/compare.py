@@ -23,7 +23,9 @@ an error.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -344,6 +346,31 @@ class LaneProcess:
                     stress={"status": "no motion"})
 
 
+@contextlib.contextmanager
+def one_thread_each():
+    """While two lanes run at once, unless the user set them: the OCP's per-knot evaluations on
+    the CPUs but one (``OCP_DANCE_THREADS``; the baseline's lane is single-threaded), the BLAS /
+    OpenMP libraries loaded from now on (the solver's) on one thread. Measured on the 2-core
+    machine, the default dance's demo: the lanes with two threads each took 311 s (535 s of CPU),
+    with one 246 s (456 s), one lane after the other about 318 s."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    want = {"OCP_DANCE_THREADS": str(max(1, cpus - 1)), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    saved = {n: os.environ.get(n) for n in want}
+    for n, v in want.items():
+        os.environ.setdefault(n, v)
+    try:
+        yield
+    finally:
+        for n, v in saved.items():
+            if v is None:
+                os.environ.pop(n, None)
+            else:
+                os.environ[n] = v
+
+
 def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = _print, stages: Stages | None = None,
                 truth=None, stress_trials: int = 20, stress_jobs: int = 1, jobs: int = 1) -> Comparison:
     """Recognize once, run both methods, simulate each Motion in every mode, write the comparison.
@@ -385,11 +412,12 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
     apart = jobs > 1 and ocp_options(prob.tables.get("ocp"), prob.path).warm_start != "baseline"
     lanes: dict[str, Lane] = {}
     if apart:
-        st(f"baseline, in a process of its own: {what} -> {out / 'baseline'}")
-        other = LaneProcess("baseline", prob, out, prep, lambda m: sub(f"[baseline] {m}"), stress_trials)
-        st(f"OCP, at the same time: {what} -> {out / 'ocp'}")
-        lanes["ocp"] = run_lane("ocp", prob, out, prep, lambda m: sub(f"[OCP] {m}"), stress_trials, stress_jobs)
-        lanes = {"baseline": other.join(), **lanes}
+        with one_thread_each():
+            st(f"baseline, in a process of its own: {what} -> {out / 'baseline'}")
+            other = LaneProcess("baseline", prob, out, prep, lambda m: sub(f"[baseline] {m}"), stress_trials)
+            st(f"OCP, at the same time: {what} -> {out / 'ocp'}")
+            lanes["ocp"] = run_lane("ocp", prob, out, prep, lambda m: sub(f"[OCP] {m}"), stress_trials, stress_jobs)
+            lanes = {"baseline": other.join(), **lanes}
     else:
         for method in METHODS:
             st(f"{NAMES[method]}: {what} -> {out / method}")

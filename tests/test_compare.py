@@ -374,3 +374,19 @@ def test_bad_input_is_one_line(tmp_path):
         code, out, err = run_cli(*argv)
         lines = err.strip().splitlines()
         assert code == 2 and len(lines) == 1 and needle in lines[0] and "Traceback" not in err, (argv, err)
+
+
+def test_one_thread_each_sets_what_the_user_did_not_and_restores(monkeypatch):
+    """The lanes' thread settings: set only where the user left them unset, restored after."""
+    import os
+
+    from ocp_dance.compare import one_thread_each
+
+    monkeypatch.delenv("OCP_DANCE_THREADS", raising=False)
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    with one_thread_each():
+        assert os.environ["OMP_NUM_THREADS"] == "3" and os.environ["OPENBLAS_NUM_THREADS"] == "1"
+        assert int(os.environ["OCP_DANCE_THREADS"]) == max(1, len(os.sched_getaffinity(0)) - 1)
+    assert "OCP_DANCE_THREADS" not in os.environ and "OPENBLAS_NUM_THREADS" not in os.environ
+    assert os.environ["OMP_NUM_THREADS"] == "3"
