@@ -35,13 +35,17 @@ __all__ = ["NoSolutionFound", "SolveResult", "solve", "to_motion"]
 #: 26 s of a 46-s, 56-iteration solve with them and 4 s of a 12.7-s, 29-iteration solve
 #: without them (same run; METIS, AMD or QAMD orderings changed that by under 10 %). An
 #: optimality tolerance of 1e-5 (the constraints keep 1e-8) saves the last barrier phase:
-#: 35 -> 29 iterations on that excerpt with its collision pairs.
+#: 35 -> 29 iterations on that excerpt with its collision pairs. MUMPS's QAMD ordering
+#: (``mumps_pivot_order`` 6) against its automatic choice, the 9 s excerpt of 246 knots, three
+#: pairs of whole processes run in turn: 0.93 of the wall time (about 2 s less of a 16-s solve, the
+#: same 33 iterations); on the six shared problems the same iterations and the same evaluator
+#: figures to the reported digits.
 IPOPT_DEFAULTS = {"linear_solver": "mumps", "hessian_approximation": "exact", "tol": 1e-5,
                   "constr_viol_tol": 1e-8, "acceptable_iter": 10, "acceptable_tol": 1e-4,
                   "acceptable_constr_viol_tol": 1e-8, "acceptable_dual_inf_tol": 1e-2,
                   "acceptable_compl_inf_tol": 1e-6, "max_iter": 300, "print_level": 0,
                   "mu_strategy": "monotone", "bound_relax_factor": 0.0,
-                  "mumps_permuting_scaling": 0, "mumps_scaling": 0}
+                  "mumps_permuting_scaling": 0, "mumps_scaling": 0, "mumps_pivot_order": 6}
 
 
 #: IPOPT options of a collision round's re-solve: start from the previous solution and its
