@@ -303,6 +303,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     T_s, KN, REF, CTRL, com_ref = ex.T_s, ex.KN, ex.REF, ex.CTRL, ex.com_ref
     e_waist, err_f = np.zeros(2), np.zeros(2)
     anchor = np.zeros(3)  # (yaw, x, y): the plan's floor frame -> the measured one (see _anchor)
+    R_anchor = _rot(anchor[0])  # its rotation (_apply's)
     d.qpos[:] = qpos_from_pinocchio(sim, robot, Q[0])
     if len(t_ref) > 1:
         v0 = pin.difference(pm, Q[0], Q[1]) / (t_ref[1] - t_ref[0])
@@ -338,6 +339,8 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     floor = sim.floor_geom
     effort_sat = 0.999 * sim.effort
     zref_all = motion.zmp_ref
+    zref_ok = (np.all(np.isfinite(np.asarray(zref_all, float)), axis=1) if zref_all is not None
+               else np.zeros(len(t_ref), bool))
     wall = time.perf_counter()
     for s in range(n + 1):
         t = float(T_s[s])
@@ -345,7 +348,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         ref = REF[s]
         d.ctrl[:] = CTRL[s]
         if shift_maps is not None:  # e_waist is in the floor's axes, the maps in the plan's
-            d.ctrl[:] += shift_maps[kn] @ (_rot(anchor[0]).T @ e_waist)
+            d.ctrl[:] += shift_maps[kn] @ (R_anchor.T @ e_waist)
         if n_delay:
             cmd = d.ctrl.copy()
             if ring is None:
@@ -370,10 +373,10 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         fz, mom, f_sole = 0.0, np.zeros(2), np.zeros((2, 3))
         if d.ncon:
             cons = d.contact
-            geoms = cons.geom
-            on = np.flatnonzero((geoms == floor).any(axis=1))
+            g1, g2 = cons.geom1, cons.geom2
+            on = np.flatnonzero((g1 == floor) | (g2 == floor))
             if len(on):
-                others = np.where(geoms[on, 0] == floor, geoms[on, 1], geoms[on, 0])
+                others = np.where(g1[on] == floor, g2[on], g1[on])
                 sides = side_of[others]
                 if fall_t is None and (sides < 0).any():
                     other = int(others[np.argmax(sides < 0)])
@@ -399,13 +402,14 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         if shift_maps is not None:
             anchor = _anchor(anchor, [(poses[i], plan_sole[kn, i], f_sole[i, 2])
                                       for i in range(2) if C[kn, i] and f_sole[i, 2] > load])
-        if fz > 1e-6 and np.all(np.isfinite(zref)):
+            R_anchor = _rot(anchor[0])  # this step's _apply and the next step's command
+        if fz > 1e-6 and zref_ok[kn]:
             zerr.append(float(np.linalg.norm(mom / fz - zref)))
             if shift_maps is not None and fz > load:
-                err_f += (dt / P.stabilizer_filter_s) * (mom / fz - _apply(anchor, zref) - err_f)
+                err_f += (dt / P.stabilizer_filter_s) * (mom / fz - (R_anchor @ zref[:2] + anchor[1:]) - err_f)
         if shift_maps is not None:
             e_waist += dt * (P.stabilizer_k_zmp * err_f
-                             - P.stabilizer_k_com * (d.subtree_com[0][:2] - _apply(anchor, com_ref[kn])))
+                             - P.stabilizer_k_com * (d.subtree_com[0][:2] - (R_anchor @ com_ref[kn][:2] + anchor[1:])))
             nrm = float(np.linalg.norm(e_waist))
             if nrm > P.stabilizer_max_m:
                 e_waist *= P.stabilizer_max_m / nrm
