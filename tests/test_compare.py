@@ -390,3 +390,25 @@ def test_one_thread_each_sets_what_the_user_did_not_and_restores(monkeypatch):
         assert int(os.environ["OCP_DANCE_THREADS"]) == max(1, len(os.sched_getaffinity(0)) - 1)
     assert "OCP_DANCE_THREADS" not in os.environ and "OPENBLAS_NUM_THREADS" not in os.environ
     assert os.environ["OMP_NUM_THREADS"] == "3"
+
+
+def test_a_lane_process_that_raises_or_dies_is_a_failed_method(monkeypatch, tmp_path):
+    """LaneProcess: an exception in the forked lane, or the process ending without a result,
+    gives a failed Lane naming the cause (the comparison then goes on without that motion)."""
+    import os
+
+    from ocp_dance import compare
+
+    def raises(*a, **k):
+        raise RuntimeError("no baseline today")
+
+    def dies(*a, **k):
+        os._exit(3)
+
+    for fake, why in ((raises, "RuntimeError: no baseline today"), (dies, "ended without a result")):
+        monkeypatch.setattr(compare, "run_lane", fake)
+        lines: list = []
+        lane = compare.LaneProcess("baseline", None, tmp_path, None, lines.append, 0).join()
+        assert not lane.run.ok and lane.run.motion is None and why in lane.run.error
+        assert lane.sim_rows == {m: {"status": "no motion"} for m in SIM_MODES}
+        assert any("baseline FAILED" in line and why in line for line in lines)
