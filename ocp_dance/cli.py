@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from dataclasses import asdict
@@ -283,6 +282,7 @@ def cmd_demo(args) -> int:
     from .synth import write_synthetic
     from .tasks.compare import compare_to_truth
     from .tasks.model import TaskSequence
+    from .util import cpu_count
 
     prob = _demo_problem(args)
     out = Path(args.out)
@@ -296,8 +296,8 @@ def cmd_demo(args) -> int:
     if args.stress_trials < 0:
         raise OcpDanceError(f"--stress-trials: expected a whole number >= 0, got {args.stress_trials}")
     cmp = run_compare(dataclasses.replace(prob, capture=str(paths["c3d"].resolve())), out, progress=_say,
-                      stages=stages, truth=truth, stress_trials=args.stress_trials, stress_jobs=min(2, os.cpu_count() or 1),
-                      jobs=min(2, os.cpu_count() or 1))
+                      stages=stages, truth=truth, stress_trials=args.stress_trials, stress_jobs=min(2, cpu_count()),
+                      jobs=min(2, cpu_count()))
     stages("recognition against the ground truth")
     rec = cmp.prep.recognition
     tasks = out / "tasks.json"

@@ -26,6 +26,16 @@ def true_runs(mask: np.ndarray, inclusive: bool = False) -> list[tuple[int, int]
     return list(zip(starts.tolist(), stops.tolist()))
 
 
+def cpu_count() -> int:
+    """The CPUs this process may run on (its affinity on Linux, else the machine's)."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def env_count(name: str) -> int | None:
     """The positive integer in environment variable ``name``, or None if it is unset or empty.
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 import pytest
@@ -12,6 +11,7 @@ from builders import two_step_capture
 from ocp_dance.cli import main
 from ocp_dance.mocap.c3d import write_c3d
 from ocp_dance.mocap.capture import Capture
+from ocp_dance.util import cpu_count
 
 
 def run(capsys, *argv):
@@ -145,7 +145,7 @@ def test_demo_outside_the_repo(tmp_path, capsys, monkeypatch):
     assert seen["prob"].capture.endswith("synth_seed1.c3d") and seen["prob"].seed == 1 and seen["out"].name == "demo"
     assert seen["truth"] is not None and len(seen["truth"].steps) == 40
     assert seen["stress_trials"] == 2  # a short look at the robustness section (compare: 20)
-    assert seen["jobs"] == min(2, os.cpu_count() or 1)  # the methods side by side where there are 2 cores
+    assert seen["jobs"] == min(2, cpu_count())  # the methods side by side where there are 2 cores
     for i in range(1, compare.N_STAGES + 4):
         assert f"[{i}/{compare.N_STAGES + 3}]" in stdout
     for f in ("synth_seed1.c3d", "synth_seed1_truth.json", "tasks.json", "recognition_vs_truth.json", "compare.md"):

@@ -488,17 +488,10 @@ def _compile_all(fns: dict, progress=None) -> dict:
 def threads() -> int:
     """Threads of the per-knot evaluations: ``OCP_DANCE_THREADS`` if set, else the CPUs this
     process may use (at most 8)."""
-    import os
-
-    from ..util import env_count
+    from ..util import cpu_count, env_count
 
     n = env_count("OCP_DANCE_THREADS")
-    if n is not None:
-        return n
-    try:
-        return max(1, min(8, len(os.sched_getaffinity(0))))
-    except AttributeError:  # not on Linux
-        return max(1, min(8, os.cpu_count() or 1))
+    return n if n is not None else min(8, cpu_count())
 
 
 def _map(f: ca.Function, n: int) -> ca.Function:
