@@ -36,7 +36,7 @@ import numpy as np
 from .runs import METHODS, RunResult, run_method, write_atomic, write_json
 
 __all__ = ["FORMAT", "SIM_MODES", "STRESS_SEED", "Comparison", "Stages", "dancer_paths", "markdown", "motion_paths",
-           "reference_paths", "robustness_lines", "run_compare", "run_stress_rows", "simulate_mode", "zmp_bounds"]
+           "reference_paths", "robustness_lines", "run_compare", "run_lane", "simulate_mode", "zmp_bounds"]
 
 FORMAT = "ocp-dance/compare@1"
 #: MuJoCo execution modes: open loop, and with the paper's §6.5 ZMP stabilizer
@@ -249,19 +249,6 @@ def _robustness_head(trials: int) -> dict:
     return {"trials": trials, "seed": STRESS_SEED, "stabilizer": True, "conditions": list(CONDITIONS), "methods": {}}
 
 
-def run_stress_rows(runs: dict[str, RunResult], trials: int, sub: Callable[[str], None], jobs: int = 1) -> tuple[dict, dict]:
-    """:func:`stress_row` of each method's motion: the ``robustness`` entry of ``compare.json``
-    and the wall time per method."""
-    rows, walls = _robustness_head(trials), {}
-    if trials <= 0:
-        return rows, walls
-    for method, run in runs.items():
-        rows["methods"][method], wall = stress_row(run, trials, sub, jobs)
-        if wall is not None:
-            walls[method] = wall
-    return rows, walls
-
-
 @dataclass
 class Lane:
     """One method's part of a comparison: its run, its MuJoCo executions and its stress suite."""
@@ -288,10 +275,11 @@ def run_lane(method: str, prob, out: Path, prep, sub: Callable[[str], None], str
     return lane
 
 
-def _lane_child(conn, args: tuple, kw: dict) -> None:
-    """A forked process's :func:`run_lane`: its progress lines, then the Lane (or the error)."""
+def _lane_child(conn, method: str, prob, out: Path, prep, stress_trials: int) -> None:
+    """A forked process's :func:`run_lane` (its stress trials on one worker): its progress
+    lines, then the Lane (or the error)."""
     try:
-        lane = run_lane(*args[:3], args[3], lambda m: conn.send(("line", m)), *args[4:], **kw)
+        lane = run_lane(method, prob, out, prep, lambda m: conn.send(("line", m)), stress_trials, 1)
         conn.send(("lane", lane))
     except BaseException as e:  # noqa: BLE001 - reported to the parent, which goes on
         conn.send(("error", f"{type(e).__name__}: {e}"))
@@ -304,7 +292,7 @@ class LaneProcess:
     ``sub`` as they come (a relay thread), :meth:`join` returns its Lane. A process that dies or
     raises gives a failed Lane (the comparison goes on without that motion)."""
 
-    def __init__(self, method: str, prob, out: Path, prep, sub: Callable[[str], None], stress_trials: int, **kw):
+    def __init__(self, method: str, prob, out: Path, prep, sub: Callable[[str], None], stress_trials: int):
         import multiprocessing as mp
         import threading
 
@@ -312,7 +300,7 @@ class LaneProcess:
         self.method, self.out, self.sub = method, out, sub
         self.result: tuple[str, Any] | None = None
         parent, child = ctx.Pipe(duplex=False)
-        self.proc = ctx.Process(target=_lane_child, args=(child, (method, prob, out, prep, stress_trials, 1), kw),
+        self.proc = ctx.Process(target=_lane_child, args=(child, method, prob, out, prep, stress_trials),
                                 name=f"ocp-dance {method}")
         self.proc.start()
         child.close()
@@ -353,11 +341,9 @@ def one_thread_each():
     OpenMP libraries loaded from now on (the solver's) on one thread. Measured on the 2-core
     machine, the default dance's demo: the lanes with two threads each took 311 s (535 s of CPU),
     with one 246 s (456 s), one lane after the other about 318 s."""
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cpus = os.cpu_count() or 1
-    want = {"OCP_DANCE_THREADS": str(max(1, cpus - 1)), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    from .util import cpu_count
+
+    want = {"OCP_DANCE_THREADS": str(max(1, cpu_count() - 1)), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     saved = {n: os.environ.get(n) for n in want}
     for n, v in want.items():
         os.environ.setdefault(n, v)
