@@ -143,9 +143,10 @@ def _rot(yaw: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def _apply(anchor: np.ndarray, p) -> np.ndarray:
-    """A plan's floor point (x, y) in the measured floor frame (:func:`_anchor`)."""
-    return _rot(anchor[0]) @ np.asarray(p, float)[:2] + anchor[1:]
+def _apply(anchor: np.ndarray, p, R: np.ndarray | None = None) -> np.ndarray:
+    """A plan's floor point (x, y) in the measured floor frame (:func:`_anchor`); ``R``:
+    ``_rot(anchor[0])`` if the caller holds it."""
+    return (_rot(anchor[0]) if R is None else R) @ np.asarray(p, float)[:2] + anchor[1:]
 
 
 def _waist_shift_maps(robot, Q: np.ndarray, sim: SimModel) -> np.ndarray:
@@ -185,70 +186,77 @@ def _root_body(m) -> int:
 _REFS: dict = {}
 
 
+def _readonly(ex: SimpleNamespace) -> None:
+    for v in vars(ex).values():
+        if isinstance(v, np.ndarray):
+            v.flags.writeable = False  # shared by every execution of the Motion
+
+
 def _references(motion, robot, sim: SimModel, feedforward: bool, stabilizer: bool) -> SimpleNamespace:
     """What an execution computes from the Motion alone, once per Motion content, robot and
     controller (the step, the gains the controller believes in, the force limits): the servo
     targets at every simulation step (``CTRL``: the reference joints, linearly interpolated, with
     the velocity lead and the feed-forward; ``REF``: the joints alone; ``KN``: the nearest
-    reference sample; ``T_s``: the step times), the feed-forward's torque ratio, the stabilizer's
-    waist-shift maps and centre-of-mass reference, the plan's planar sole poses. A stress suite
-    executes one Motion dozens of times with only the plant perturbed."""
+    reference sample; ``T_s``: the step times), the feed-forward's torque ratio, the plan's planar
+    sole poses, and with ``stabilizer`` its waist-shift maps and centre-of-mass reference (added
+    when a stabilized execution first asks). A stress suite executes one Motion dozens of times
+    with only the plant perturbed, the execution check and the comparison in both modes."""
     import pinocchio as pin
 
     dt = float(sim.model.opt.timestep)
     key = (id(robot), robot.name, _motion_digest(motion), dt, sim.kp.tobytes(), sim.kd.tobytes(),
-           sim.effort.tobytes(), tuple(sim.joint_names), bool(feedforward), bool(stabilizer))
-    if key in _REFS:
-        return _REFS[key]
-    t_ref, Q = np.asarray(motion.t, float), np.asarray(motion.q, float)
+           sim.effort.tobytes(), tuple(sim.joint_names), bool(feedforward))
+    hit = _REFS.get(key)
+    ex = hit[1] if hit is not None else None
     pm = robot.model
-    jq = np.array([pm.joints[pm.getJointId(n)].idx_q for n in sim.joint_names])
-    ref_joints = Q[:, jq]
-    # The servo is PD on the position and the velocity error: MuJoCo's position actuator damps
-    # the joint's own velocity (-kv qdot), so its target is offset by (kv / kp) qdot_ref.
-    ref_vel = np.gradient(ref_joints, t_ref, axis=0) if len(t_ref) > 1 else np.zeros_like(ref_joints)
-    lead = sim.kd / sim.kp
-    if feedforward and len(t_ref) >= 3:
-        from .feedforward import feedforward_torques
+    if ex is None:
+        t_ref, Q = np.asarray(motion.t, float), np.asarray(motion.q, float)
+        jq = np.array([pm.joints[pm.getJointId(n)].idx_q for n in sim.joint_names])
+        ref_joints = Q[:, jq]
+        # The servo is PD on the position and the velocity error: MuJoCo's position actuator damps
+        # the joint's own velocity (-kv qdot), so its target is offset by (kv / kp) qdot_ref.
+        ref_vel = np.gradient(ref_joints, t_ref, axis=0) if len(t_ref) > 1 else np.zeros_like(ref_joints)
+        lead = sim.kd / sim.kp
+        if feedforward and len(t_ref) >= 3:
+            from .feedforward import feedforward_torques
 
-        tau_ff, _ = feedforward_torques(motion, robot)
-        jv = np.array([pm.joints[pm.getJointId(n)].idx_v - 6 for n in sim.joint_names])
-        ff = tau_ff[:, jv] / sim.kp  # the torque as a servo target offset
-        ratio = np.abs(tau_ff[:, jv]).max(axis=0) / np.where(sim.effort > 0, sim.effort, np.inf)
-        ff_ratio = (float(ratio.max()), sim.joint_names[int(np.argmax(ratio))])
-    else:
-        ff = np.zeros_like(ref_joints)
-        ff_ratio = (None, "")
-    com_ref = None
-    if stabilizer:
+            tau_ff, _ = feedforward_torques(motion, robot)
+            jv = np.array([pm.joints[pm.getJointId(n)].idx_v - 6 for n in sim.joint_names])
+            ff = tau_ff[:, jv] / sim.kp  # the torque as a servo target offset
+            ratio = np.abs(tau_ff[:, jv]).max(axis=0) / np.where(sim.effort > 0, sim.effort, np.inf)
+            ff_ratio = (float(ratio.max()), sim.joint_names[int(np.argmax(ratio))])
+        else:
+            ff = np.zeros_like(ref_joints)
+            ff_ratio = (None, "")
+        # the plan's planar sole poses at the reference samples (util.planar_pose, as the evaluator's)
+        data = pm.createData()
+        plan_sole = np.array([[planar_pose(robot.sole_placement(q, side, data)) for side in ("left", "right")]
+                              for q in Q])
+        # the references at every step, computed at once: the same element-wise arithmetic as an
+        # interpolation step by step, so the same values to the bit
+        n = int(round((t_ref[-1] - t_ref[0]) / dt))
+        T_s = t_ref[0] + np.arange(n + 1) * dt
+        if len(t_ref) > 1:
+            K = np.minimum(np.searchsorted(t_ref, T_s + 1e-12) - 1, len(t_ref) - 2)
+            W = np.clip((T_s - t_ref[K]) / (t_ref[K + 1] - t_ref[K]), 0.0, 1.0)[:, None]
+            KN = K + (W[:, 0] > 0.5)
+            REF = (1 - W) * ref_joints[K] + W * ref_joints[K + 1]
+            CTRL = REF + lead * ((1 - W) * ref_vel[K] + W * ref_vel[K + 1]) + ((1 - W) * ff[K] + W * ff[K + 1])
+        else:
+            KN = np.zeros(n + 1, int)
+            REF = np.repeat(ref_joints[:1], n + 1, axis=0)
+            CTRL = REF + lead * ref_vel[0] + ff[0]
+        ex = SimpleNamespace(t_ref=t_ref, Q=Q, T_s=T_s, KN=KN, REF=REF, CTRL=CTRL, ff_ratio=ff_ratio,
+                             plan_sole=plan_sole, shift_maps=None, com_ref=None)
+        _readonly(ex)
+        if len(_REFS) >= 4:
+            _REFS.pop(next(iter(_REFS)))
+        _REFS[key] = (robot, ex)  # robot: keeps id() valid
+    if stabilizer and ex.shift_maps is None:
         dcom = pm.createData()
-        com_ref = np.array([pin.centerOfMass(pm, dcom, q)[:2] for q in Q])
-    # the plan's planar sole poses at the reference samples (util.planar_pose, as the evaluator's)
-    data = pm.createData()
-    plan_sole = np.array([[planar_pose(robot.sole_placement(q, side, data)) for side in ("left", "right")] for q in Q])
-    # the references at every step, computed at once: the same element-wise arithmetic as an
-    # interpolation step by step, so the same values to the bit
-    n = int(round((t_ref[-1] - t_ref[0]) / dt))
-    T_s = t_ref[0] + np.arange(n + 1) * dt
-    if len(t_ref) > 1:
-        K = np.minimum(np.searchsorted(t_ref, T_s + 1e-12) - 1, len(t_ref) - 2)
-        W = np.clip((T_s - t_ref[K]) / (t_ref[K + 1] - t_ref[K]), 0.0, 1.0)[:, None]
-        KN = K + (W[:, 0] > 0.5)
-        REF = (1 - W) * ref_joints[K] + W * ref_joints[K + 1]
-        CTRL = REF + lead * ((1 - W) * ref_vel[K] + W * ref_vel[K + 1]) + ((1 - W) * ff[K] + W * ff[K + 1])
-    else:
-        KN = np.zeros(n + 1, int)
-        REF = np.repeat(ref_joints[:1], n + 1, axis=0)
-        CTRL = REF + lead * ref_vel[0] + ff[0]
-    ex = SimpleNamespace(t_ref=t_ref, Q=Q, T_s=T_s, KN=KN, REF=REF, CTRL=CTRL, ff_ratio=ff_ratio,
-                         shift_maps=_waist_shift_maps(robot, Q, sim) if stabilizer else None, com_ref=com_ref,
-                         plan_sole=plan_sole)
-    for v in vars(ex).values():
-        if isinstance(v, np.ndarray):
-            v.flags.writeable = False  # shared by every execution of the Motion
-    if len(_REFS) >= 4:
-        _REFS.pop(next(iter(_REFS)))
-    _REFS[key] = ex
+        ex.com_ref = np.array([pin.centerOfMass(pm, dcom, q)[:2] for q in ex.Q])
+        ex.shift_maps = _waist_shift_maps(robot, ex.Q, sim)
+        _readonly(ex)
     return ex
 
 
@@ -299,7 +307,8 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     root = _root_body(m) if push_list else None
     ex = _references(motion, robot, sim, feedforward, stabilizer)
     t_ref, Q, pm = ex.t_ref, ex.Q, robot.model
-    ff_ratio, shift_maps, plan_sole = ex.ff_ratio, ex.shift_maps, ex.plan_sole
+    ff_ratio, plan_sole = ex.ff_ratio, ex.plan_sole
+    shift_maps = ex.shift_maps if stabilizer else None
     T_s, KN, REF, CTRL, com_ref = ex.T_s, ex.KN, ex.REF, ex.CTRL, ex.com_ref
     e_waist, err_f = np.zeros(2), np.zeros(2)
     anchor = np.zeros(3)  # (yaw, x, y): the plan's floor frame -> the measured one (see _anchor)
@@ -316,7 +325,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
 
     C = np.asarray(motion.contact, bool)
     sole_set = sim.sole_side  # the soles' point contacts: geom id -> side
-    n = int(round((t_ref[-1] - t_ref[0]) / dt))
+    n = len(T_s) - 1
     fall_t, reason = None, ""
     slip, spin = 0.0, 0.0
     start = [None, None]
@@ -406,10 +415,10 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         if fz > 1e-6 and zref_ok[kn]:
             zerr.append(float(np.linalg.norm(mom / fz - zref)))
             if shift_maps is not None and fz > load:
-                err_f += (dt / P.stabilizer_filter_s) * (mom / fz - (R_anchor @ zref[:2] + anchor[1:]) - err_f)
+                err_f += (dt / P.stabilizer_filter_s) * (mom / fz - _apply(anchor, zref, R_anchor) - err_f)
         if shift_maps is not None:
             e_waist += dt * (P.stabilizer_k_zmp * err_f
-                             - P.stabilizer_k_com * (d.subtree_com[0][:2] - (R_anchor @ com_ref[kn][:2] + anchor[1:])))
+                             - P.stabilizer_k_com * (d.subtree_com[0][:2] - _apply(anchor, com_ref[kn], R_anchor)))
             nrm = float(np.linalg.norm(e_waist))
             if nrm > P.stabilizer_max_m:
                 e_waist *= P.stabilizer_max_m / nrm
