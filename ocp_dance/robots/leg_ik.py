@@ -60,10 +60,10 @@ except (ImportError, AttributeError):  # pragma: no cover - another numpy
     _solve6 = np.linalg.solve
 
 
-def _sole_error(model, data, fid: int, offset: pin.SE3, target: pin.SE3, q: np.ndarray,
-                want_jac: bool, leg_v: np.ndarray, offset_inv_action: np.ndarray | None = None):
-    """Error (6,), residuals (pos [m], rot [rad]) and optionally the (6, 6) error Jacobian.
-    ``offset_inv_action``: ``offset.toActionMatrixInverse()``, if the caller holds it."""
+def _sole_error(model, data, fid: int, offset: pin.SE3, offset_inv_action: np.ndarray, target: pin.SE3,
+                q: np.ndarray, want_jac: bool, leg_v: np.ndarray):
+    """Error (6,), residuals (pos [m], rot [rad]) and optionally the (6, 6) error Jacobian;
+    ``offset_inv_action`` is ``offset.toActionMatrixInverse()``."""
     if want_jac:
         pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
     else:
@@ -76,8 +76,7 @@ def _sole_error(model, data, fid: int, offset: pin.SE3, target: pin.SE3, q: np.n
     if not want_jac:
         return e, pos, rot, None
     Jf = pin.getFrameJacobian(model, data, fid, pin.LOCAL)            # (6, nv), sole frame
-    A = offset.toActionMatrixInverse() if offset_inv_action is None else offset_inv_action
-    Jc = A @ Jf[:, leg_v]                                              # sole-centre frame
+    Jc = offset_inv_action @ Jf[:, leg_v]                              # sole-centre frame
     return e, pos, rot, pin.Jlog6(dM) @ Jc
 
 
@@ -151,7 +150,7 @@ def solve_legs(
         fid = robot.sole_frame_ids[i]
         offset = pin.SE3(np.eye(3), np.asarray(robot.sole_offsets[i], float))
         A_off = offset.toActionMatrixInverse()
-        e, pos, rot, J = _sole_error(model, data, fid, offset, target, q, True, lv, A_off)
+        e, pos, rot, J = _sole_error(model, data, fid, offset, A_off, target, q, True, lv)
         cost = float(e @ e)
         best = (cost, q[lq].copy(), pos, rot)
         lam = _LAMBDA0
@@ -167,7 +166,7 @@ def solve_legs(
             dv = _solve6(M, -g)
             full[lv] = dv
             q_new = pin.integrate(model, q, full)
-            e_n, pos_n, rot_n, J_n = _sole_error(model, data, fid, offset, target, q_new, True, lv, A_off)
+            e_n, pos_n, rot_n, J_n = _sole_error(model, data, fid, offset, A_off, target, q_new, True, lv)
             cost_n = float(e_n @ e_n)
             if cost_n < cost:
                 q, e, pos, rot, J, cost = q_new, e_n, pos_n, rot_n, J_n, cost_n
