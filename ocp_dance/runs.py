@@ -340,17 +340,20 @@ def landing_deviation(prep, steps: list[dict], margins) -> list[dict]:
     proxies = default_proxies(robot)
     data = robot.model.createData()
     by_tf = {round(st.tf, 9): st for st in prep.tasks.steps}
-    out = []
+    out, times = [], []
     for s_ in steps:
-        row = {k: s_[k] for k in ("step", "foot", "tf_s", "err_m", "yaw_err_rad")}
+        out.append({k: s_[k] for k in ("step", "foot", "tf_s", "err_m", "yaw_err_rad")})
         st = by_tf.get(round(s_["tf_s"], 9)) or min(prep.tasks.steps, key=lambda x: abs(x.tf - s_["tf_s"]))
-        if len(proxies.pairs):
-            t = np.linspace(st.t0, st.tf, max(3, int(round((st.tf - st.t0) / 0.02)) + 1))
-            Q = nominal_body(robot, prep.tasks, t)
-            d = min(float(np.min(sphere_distances(robot, proxies, q, data))) for q in Q)
-            row["nominal_leg_clearance_m"] = d
-            row["reachable"] = bool(d >= margins.collision)
-        out.append(row)
+        times.append(np.linspace(st.t0, st.tf, max(3, int(round((st.tf - st.t0) / 0.02)) + 1)))
+    if not len(proxies.pairs) or not out:
+        return out
+    # one nominal for every STEP's samples (the task processors run once, not once per STEP)
+    Q = nominal_body(robot, prep.tasks, np.concatenate(times))
+    ends = np.cumsum([len(t) for t in times])
+    for row, Qs in zip(out, np.split(Q, ends[:-1])):
+        d = min(float(np.min(sphere_distances(robot, proxies, q, data))) for q in Qs)
+        row["nominal_leg_clearance_m"] = d
+        row["reachable"] = bool(d >= margins.collision)
     return out
 
 

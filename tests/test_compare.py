@@ -412,3 +412,35 @@ def test_a_lane_process_that_raises_or_dies_is_a_failed_method(monkeypatch, tmp_
         assert not lane.run.ok and lane.run.motion is None and why in lane.run.error
         assert lane.sim_rows == {m: {"status": "no motion"} for m in SIM_MODES}
         assert any("baseline FAILED" in line and why in line for line in lines)
+
+
+
+def test_landing_deviation_is_each_steps_own_nominal_clearance(tmp_path):
+    """One nominal for all STEPs (the task processors run once) gives every STEP the clearance
+    of its own nominal, sampled from its t0 to tf, to the leg IK's tolerance."""
+    from ocp_dance.ocp.options import ocp_options
+    from ocp_dance.ocp.problem import nominal_body
+    from ocp_dance.ocp.transcription import default_proxies
+    from ocp_dance.pipeline import prepare
+    from ocp_dance.problem import load_problem
+    from ocp_dance.robots.proxies import sphere_distances
+    from ocp_dance.runs import landing_deviation
+
+    (tmp_path / "p.toml").write_text(SHORT.replace("end_s = 2.0", "end_s = 6.0"))
+    prob = load_problem(tmp_path / "p.toml")
+    prep = prepare(prob)
+    steps = [{"step": i, "foot": st.foot, "tf_s": st.tf, "err_m": 0.01 * i, "yaw_err_rad": 0.0}
+             for i, st in enumerate(prep.tasks.steps)]
+    assert len(steps) >= 3
+    rows = landing_deviation(prep, steps, ocp_options(prob.tables.get("ocp"), prob.path).margins)
+    assert [r["step"] for r in rows] == [s_["step"] for s_ in steps]
+    proxies, data = default_proxies(prep.robot), prep.robot.model.createData()
+    clearances = []
+    for row, st in zip(rows, prep.tasks.steps):
+        t = np.linspace(st.t0, st.tf, max(3, int(round((st.tf - st.t0) / 0.02)) + 1))
+        own = min(float(np.min(sphere_distances(prep.robot, proxies, q, data)))
+                  for q in nominal_body(prep.robot, prep.tasks, t))
+        assert row["nominal_leg_clearance_m"] == pytest.approx(own, abs=1e-9)
+        assert row["err_m"] == 0.01 * row["step"]
+        clearances.append(own)
+    assert len(set(clearances)) > 1  # the STEPs' own nominals, not one figure for all
