@@ -260,8 +260,9 @@ def _demo_problem(args):
     return prob
 
 
-def _write_viewer(out: Path, say) -> Path | None:
-    """The HTML viewer of the OCP's motion beside the baseline's (the baseline's alone if the OCP failed)."""
+def _write_viewer(out: Path, say, prep=None) -> Path | None:
+    """The HTML viewer of the OCP's motion beside the baseline's (the baseline's alone if the OCP
+    failed), with the dancer's markers of ``prep`` (the comparison's Prepared)."""
     from .viz.view import write_html
 
     main_, other = out / "ocp" / "motion.npz", out / "baseline"
@@ -270,7 +271,7 @@ def _write_viewer(out: Path, say) -> Path | None:
     if not main_.is_file():
         say("      no motion to show; skipped")
         return None
-    return Path(write_html(main_, out / "viewer.html", compare=other, markers=True))
+    return Path(write_html(main_, out / "viewer.html", compare=other, markers=True, prep=prep))
 
 
 def cmd_demo(args) -> int:
@@ -308,7 +309,7 @@ def cmd_demo(args) -> int:
     stages.sub(f"STEPs {score['n_steps']} (truth {score['n_steps_truth']}), timing error max "
                f"{score['timing_err_max_s'] * 1000:.1f} ms, landing error max {score['landing_err_max_m'] * 100:.2f} cm")
     stages("viewer: viewer.html")
-    viewer = _write_viewer(out, _say)
+    viewer = _write_viewer(out, _say, cmp.prep)
     for line in summary_lines(cmp)[:-1 - len(cmp.runs)]:  # without the file lines: all files below
         _say(line)
     files = [paths["c3d"], paths["truth"], tasks, vs, *cmp.files.values()] + ([viewer] if viewer else [])

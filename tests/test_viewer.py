@@ -210,3 +210,30 @@ def test_register_wires_the_view_command(page, tmp_path, capsys):
     assert args.func(args) == 0
     assert [p.name for p in tmp_path.iterdir()] == ["p.html"]
     assert f"wrote {tmp_path / 'p.html'}" in capsys.readouterr().out
+
+
+def test_markers_from_the_callers_prepared_are_the_problem_files(talos, tmp_path, monkeypatch):
+    """The dancer's markers from a Prepared the caller holds (the demo's) are those recomputed
+    from the motion's problem file, without preparing the dance again."""
+    from ocp_dance import pipeline
+    from ocp_dance.problem import load_problem
+
+    prob = tmp_path / "p.toml"
+    prob.write_text('capture = "synthetic"\nseed = 1\nrobot = "talos"\nend_s = 2.0\n')
+    motion = sway_motion(talos)
+    motion.stats = {"problem": str(prob)}
+    motion.save(tmp_path / "motion.npz")
+    own, t_own = view._dancer_markers(tmp_path / "motion.npz", motion)
+    prep = pipeline.prepare(load_problem(prob))
+
+    def no_prepare(*a, **k):
+        raise AssertionError("prepared again")
+
+    monkeypatch.setattr(pipeline, "prepare", no_prepare)
+    given, t_given = view._dancer_markers(tmp_path / "motion.npz", motion, prep)
+    assert given.keys() == own.keys() and len(own) > 10
+    np.testing.assert_array_equal(t_given, t_own)
+    for name in own:
+        np.testing.assert_array_equal(given[name], own[name])
+    shown = view._inputs(tmp_path / "motion.npz", None, True, prep)
+    assert shown[0].markers.keys() == own.keys()

@@ -106,10 +106,11 @@ def _load(path: str | Path) -> tuple[Path, Motion, Robot]:
     return p, motion, robot
 
 
-def _dancer_markers(path: Path, motion: Motion) -> tuple[dict[str, np.ndarray], np.ndarray]:
+def _dancer_markers(path: Path, motion: Motion, prep=None) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """The dancer's markers in the robot's space (name -> (N, 3) [m]) and time base (N,) [s].
 
-    Recomputed from the problem file named in ``motion.stats["problem"]`` by
+    From ``prep``, the :class:`~ocp_dance.pipeline.Prepared` the motion was generated from, or
+    recomputed from the problem file named in ``motion.stats["problem"]`` by
     :func:`ocp_dance.pipeline.prepare` (the scale, lead-in, floor and initial feet the
     generators used); :class:`~ocp_dance.pipeline.Prepared` holds the capture in its own
     frame, mapped by :meth:`~ocp_dance.pipeline.Prepared.robot_xy` (as
@@ -119,13 +120,14 @@ def _dancer_markers(path: Path, motion: Motion) -> tuple[dict[str, np.ndarray], 
     from ..problem import load_problem
 
     name = motion.stats.get("problem")
-    if not name:
-        raise InputError(path, "stats.problem", "the problem TOML that produced the motion (written by "
-                                                "`ocp-dance solve`), needed by --markers; none recorded")
-    if not Path(name).is_file():
-        raise InputError(path, "stats.problem", f"problem file {name} not found (a relative path is from "
-                                                "the folder where `ocp-dance solve` ran)")
-    prep = prepare(load_problem(name))
+    if prep is None:
+        if not name:
+            raise InputError(path, "stats.problem", "the problem TOML that produced the motion (written by "
+                                                    "`ocp-dance solve`), needed by --markers; none recorded")
+        if not Path(name).is_file():
+            raise InputError(path, "stats.problem", f"problem file {name} not found (a relative path is from "
+                                                    "the folder where `ocp-dance solve` ran)")
+        prep = prepare(load_problem(name))
     if prep.robot.name != motion.robot:
         raise InputError(path, "stats.problem", f"problem {name} is for {prep.robot.name}, the motion for {motion.robot}")
     floor = float(prep.recognition.floor_z)
@@ -138,8 +140,9 @@ def _dancer_markers(path: Path, motion: Motion) -> tuple[dict[str, np.ndarray], 
     return out, prep.capture.times + prep.lead_s
 
 
-def _inputs(motion_path: str | Path, compare: str | Path | None, markers: bool) -> list[_Shown]:
-    """Load and check everything the scene shows (before any server is started)."""
+def _inputs(motion_path: str | Path, compare: str | Path | None, markers: bool, prep=None) -> list[_Shown]:
+    """Load and check everything the scene shows (before any server is started); ``prep``: see
+    :func:`write_html`."""
     path, motion, robot = _load(motion_path)
     shown = [_Shown(motion.method, path, motion, robot, 0.0, None)]
     if compare is not None:
@@ -149,7 +152,7 @@ def _inputs(motion_path: str | Path, compare: str | Path | None, markers: bool) 
         role = cmotion.method if cmotion.method != motion.method else f"{cmotion.method}_compare"
         shown.append(_Shown(role, cpath, cmotion, crobot, COMPARE_OFFSET_Y, COMPARE_COLOR))
     if markers:  # last: it runs the pipeline's preparation (seconds)
-        shown[0].markers, shown[0].marker_t = _dancer_markers(path, motion)
+        shown[0].markers, shown[0].marker_t = _dancer_markers(path, motion, prep)
     return shown
 
 
@@ -445,8 +448,11 @@ def _legend(shown: list[_Shown]) -> str:
 
 
 def write_html(motion_path: str | Path, out_path: str | Path, compare: str | Path | None = None,
-               markers: bool = False) -> Path:
-    """Write the scene of :func:`build_scene` as one self-contained HTML page.
+               markers: bool = False, prep=None) -> Path:
+    """Write the scene of :func:`build_scene` as one self-contained HTML page. With ``markers``,
+    ``prep`` is the :class:`~ocp_dance.pipeline.Prepared` the motion was generated from, if the
+    caller holds it (the dancer's markers are otherwise recomputed from the motion's problem
+    file, which takes seconds).
 
     The page is written to a temporary file in the same folder, then renamed: an existing
     page is replaced only by a complete one.
@@ -457,7 +463,7 @@ def write_html(motion_path: str | Path, out_path: str | Path, compare: str | Pat
     Raises:
         InputError: as :func:`build_scene`.
     """
-    shown = _inputs(motion_path, compare, markers)
+    shown = _inputs(motion_path, compare, markers, prep)
     vis = _draw(_recording_visualizer(), shown, FPS)
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
