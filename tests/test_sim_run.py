@@ -207,3 +207,39 @@ def test_step_references_are_the_interpolated_motion_and_shared_by_repeated_exec
     assert run._references(motion, robot, heavy, feedforward=False, stabilizer=False) is ex
     other = motion_of(robot, t, Q[::-1].copy())
     assert run._references(other, robot, sim, feedforward=False, stabilizer=False) is not ex
+
+
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_pyramid_decoding_is_mujocos_contact_force(name):
+    """The floor contacts' forces decoded all at once from the pyramid edges are
+    ``mj_contactForce``'s to the bit (normal and both tangents), on a walk's worth of contacts:
+    the standing robot pushed sideways and forwards, its soles tilting onto edges."""
+    import mujoco
+
+    from ocp_dance.sim.model import build_model, qpos_from_pinocchio
+    from ocp_dance.sim.run import _PYRAMID_EDGES, _decode_pyramids
+
+    robot = load_robot(name)
+    sim = build_model(robot)
+    m, d = sim.model, mujoco.MjData(sim.model)
+    assert int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_PYRAMIDAL)
+    d.qpos[:] = qpos_from_pinocchio(sim, robot, robot.standing_q())
+    d.ctrl[:] = d.qpos[sim.qpos_adr]
+    mujoco.mj_forward(m, d)
+    root = int(m.jnt_bodyid[0])
+    checked = 0
+    for k in range(600):
+        d.xfrc_applied[root, :3] = (40.0 * np.sin(k / 50.0), 60.0 * np.cos(k / 70.0), 0.0)
+        mujoco.mj_step(m, d)
+        on = np.flatnonzero((d.contact.geom1 == sim.floor_geom) | (d.contact.geom2 == sim.floor_geom))
+        if not len(on):
+            continue
+        assert (d.contact.dim[on] == 3).all() and (d.contact.efc_address[on] >= 0).all()
+        F = np.zeros((len(on), 6))
+        _decode_pyramids(d.efc_force[d.contact.efc_address[on][:, None] + _PYRAMID_EDGES], d.contact.friction[on], F)
+        for r, c in enumerate(on):
+            ref = np.zeros(6)
+            mujoco.mj_contactForce(m, d, int(c), ref)
+            assert np.array_equal(F[r, :3], ref[:3]), (k, c, F[r, :3], ref[:3])
+            checked += 1
+    assert checked > 600 * 4

@@ -31,6 +31,8 @@ the current joint state); ``pushes``, external forces on the root body (the wais
 
 from __future__ import annotations
 
+import math
+
 import time
 from dataclasses import dataclass, field
 from types import SimpleNamespace
@@ -113,9 +115,29 @@ class SimReport:
 def _sole_pose(d, sim: SimModel, i: int) -> np.ndarray:
     """(x, y, yaw) of sole box i's bottom-face centre."""
     g = sim.sole_geoms[i]
-    R = d.geom_xmat[g].reshape(3, 3)
-    p = d.geom_xpos[g] - R[:, 2] * float(sim.model.geom_size[g][2])
-    return np.array([p[0], p[1], np.arctan2(R[1, 0], R[0, 0])])
+    return _box_bottom_pose(d.geom_xmat[g], d.geom_xpos[g], float(sim.model.geom_size[g][2]))
+
+
+def _box_bottom_pose(xmat: np.ndarray, xpos: np.ndarray, half_height: float) -> np.ndarray:
+    """(x, y, yaw) of the bottom-face centre of a box geom of MuJoCo orientation ``xmat`` (9,),
+    row-major), centre ``xpos`` (3,) and half height ``half_height`` [m]."""
+    p = xpos - xmat[2::3] * half_height  # the centre minus the box's z axis (column 2) times h
+    return np.array([p[0], p[1], np.arctan2(xmat[3], xmat[0])])
+
+
+#: a condim-3 contact's 4 pyramid edges (its rows of ``efc_force`` from ``efc_address``)
+_PYRAMID_EDGES = np.arange(4)
+
+
+def _decode_pyramids(P: np.ndarray, friction: np.ndarray, out: np.ndarray) -> None:
+    """``mj_contactForce`` of condim-3 contacts on a pyramidal cone, all at once: ``P`` (n, 4)
+    their pyramid edges' forces, ``friction`` (n, >= 2) their friction coefficients; ``out``
+    (n, >= 3) gets the contact-frame force (normal, tangent 1, tangent 2) with MuJoCo's
+    ``mju_decodePyramid`` arithmetic: the normal the sum of the edges, a tangent the difference
+    of its edge pair times its friction."""
+    out[:, 0] = ((P[:, 0] + P[:, 1]) + P[:, 2]) + P[:, 3]
+    out[:, 1] = (P[:, 0] - P[:, 1]) * friction[:, 0]
+    out[:, 2] = (P[:, 2] - P[:, 3]) * friction[:, 1]
 
 
 def _anchor(prev: np.ndarray, feet) -> np.ndarray:
@@ -130,16 +152,19 @@ def _anchor(prev: np.ndarray, feet) -> np.ndarray:
     if not feet:
         return prev
     w = np.array([f for _, _, f in feet], float)
-    th = wrap_angle([m[2] - p[2] for m, p, _ in feet])
+    th = wrap_angle(np.array([m[2] - p[2] for m, p, _ in feet]))
     yaw = float(np.arctan2(w @ np.sin(th), w @ np.cos(th)))
     R = _rot(yaw)
-    tr = sum(wi * (np.asarray(m[:2]) - R @ np.asarray(p[:2])) for wi, (m, p, _) in zip(w, feet)) / w.sum()
+    tr = w[0] * (feet[0][0][:2] - R @ feet[0][1][:2])
+    for wi, (m, p, _) in zip(w[1:], feet[1:]):
+        tr = tr + wi * (m[:2] - R @ p[:2])
+    tr = tr / w.sum()
     return np.array([yaw, tr[0], tr[1]])
 
 
 def _rot(yaw: float) -> np.ndarray:
     """(2, 2) rotation of the floor plane by ``yaw`` [rad]."""
-    c, s = np.cos(yaw), np.sin(yaw)
+    c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s], [s, c]])
 
 
@@ -346,6 +371,9 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     terr = np.empty((n + 1, len(sim.joint_names)))
     n_done = 0
     floor = sim.floor_geom
+    pyramid = int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_PYRAMIDAL)
+    sole_g = [int(g) for g in sim.sole_geoms]
+    sole_h = [float(m.geom_size[g][2]) for g in sole_g]
     effort_sat = 0.999 * sim.effort
     zref_all = motion.zmp_ref
     zref_ok = (np.all(np.isfinite(np.asarray(zref_all, float)), axis=1) if zref_all is not None
@@ -393,8 +421,12 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
                 if len(on) > len(forces):
                     forces = np.zeros((2 * len(on), 6))
                 F = forces[:len(on)]
-                for r, c in enumerate(on.tolist()):
-                    mujoco.mj_contactForce(m, d, c, F[r])
+                adr = cons.efc_address[on]
+                if pyramid and (cons.dim[on] == 3).all() and (adr >= 0).all():
+                    _decode_pyramids(d.efc_force[adr[:, None] + _PYRAMID_EDGES], cons.friction[on], F)
+                else:
+                    for r, c in enumerate(on.tolist()):
+                        mujoco.mj_contactForce(m, d, c, F[r])
                 # each contact's force in world axes, summed in contact order (as a loop would)
                 fw = np.matmul(cons.frame[on].reshape(-1, 3, 3).transpose(0, 2, 1), F[:, :3, None])[:, :, 0]
                 fz = np.add.accumulate(fw[:, 2])[-1]
@@ -407,19 +439,21 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
             fall_t, reason = t + dt, f"base at {d.qpos[2]:.3f} m, below {fall_height:g} of the planned {Q[kn][2]:.3f} m"
         zref = zref_all[kn] if zref_all is not None else np.full(2, np.nan)
         # the soles' planar poses where the plan has them in contact (the anchor, slip and spin)
-        poses = [_sole_pose(d, sim, i) if C[kn, i] else None for i in range(2)]
+        poses = [_box_bottom_pose(d.geom_xmat[sole_g[i]], d.geom_xpos[sole_g[i]], sole_h[i]) if C[kn, i] else None
+                 for i in range(2)]
         if shift_maps is not None:
             anchor = _anchor(anchor, [(poses[i], plan_sole[kn, i], f_sole[i, 2])
                                       for i in range(2) if C[kn, i] and f_sole[i, 2] > load])
             R_anchor = _rot(anchor[0])  # this step's _apply and the next step's command
         if fz > 1e-6 and zref_ok[kn]:
-            zerr.append(float(np.linalg.norm(mom / fz - zref)))
+            e = mom / fz - zref
+            zerr.append(math.sqrt(e.dot(e)))  # np.linalg.norm's arithmetic
             if shift_maps is not None and fz > load:
                 err_f += (dt / P.stabilizer_filter_s) * (mom / fz - _apply(anchor, zref, R_anchor) - err_f)
         if shift_maps is not None:
             e_waist += dt * (P.stabilizer_k_zmp * err_f
                              - P.stabilizer_k_com * (d.subtree_com[0][:2] - _apply(anchor, com_ref[kn], R_anchor)))
-            nrm = float(np.linalg.norm(e_waist))
+            nrm = math.sqrt(e_waist.dot(e_waist))
             if nrm > P.stabilizer_max_m:
                 e_waist *= P.stabilizer_max_m / nrm
         if s % every == 0:
@@ -453,7 +487,8 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
                     landings.append({"foot": ("left", "right")[i], "t_s": cur[i]["t0_s"], "touchdown_t_s": float(t),
                                      "err_m": err})
                 continue
-            sl = float(np.linalg.norm(pose[:2] - start[i][:2]))
+            e = pose[:2] - start[i][:2]
+            sl = math.sqrt(e.dot(e))
             sp = abs(float(wrap_angle(pose[2] - start[i][2])))
             slip, spin = max(slip, sl), max(spin, sp)
             cur[i]["slip_m"], cur[i]["spin_rad"] = max(cur[i]["slip_m"], sl), max(cur[i]["spin_rad"], sp)
