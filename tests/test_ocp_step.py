@@ -169,6 +169,7 @@ def test_structured_derivatives_match_casadi_autodiff(talos):
 
     p = make_problem(talos, one_step(talos, 0.25), window=(0.5, 1.3), dt_ocp=0.04)
     nlp = transcribe(p)
+    assert len(nlp.coll_pairs) > 0  # the self-collision blocks are assembled too
     ref = ca.nlpsol("ref", "ipopt", {"x": nlp.x, "f": nlp.f, "g": nlp.g},
                     {"expand": True, "print_time": False, "ipopt": {"print_level": 0}})
     rng = np.random.default_rng(0)

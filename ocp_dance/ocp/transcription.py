@@ -352,43 +352,36 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
     g = ca.mtimes(S_R, ca.vec(R_all)) + ca.mtimes(S_G, ca.vec(gaps)) + ca.mtimes(S_X, x) + g_const
     PAR_C = ca.DM(PAR[:, kc]) if Kc else None
     ZC = ca.horzcat(*[Z[:, k] for k in kc]) if Kc else None
-    E = None  # knot-block selection (nz Kc, n_x) of the collision knots
     if Kc:
-        rr = np.arange(nz * Kc)
-        cc = np.concatenate([np.arange(k * nz, (k + 1) * nz) for k in kc])
-        E = ca.DM(ca.Sparsity.triplet(nz * Kc, n_x, rr.tolist(), cc.tolist()), 1.0)
         g = g + ca.mtimes(S_C, ca.vec(_map(fns["C_coll"], Kc)(ZC, PAR_C)))
 
     # ---------------- exact derivatives assembled from the per-knot / per-interval SX ones
+    # Their nonzeros are a constant linear map of the mapped functions' nonzeros (sums of
+    # blocks, the groups' selections and coefficients): a few gathers per evaluation
+    # (block splits, diagonal concatenations and sparse sums cost about 0.3 ms per knot
+    # of MX work per Hessian and 0.2 ms per Jacobian, more than the compiled blocks).
     p_empty = ca.MX.sym("p", 0)
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", n_g)
     MU = ca.reshape(ca.mtimes(S_R.T, lam_g), n_r, K)
     NU = ca.reshape(ca.mtimes(S_G.T, lam_g), n_gap, K - 1)
-    Hk = ca.horzsplit(_map(fns["H_knot"], K)(Z, PAR_DM, lam_f, MU), nz)
+    kn, ki = np.arange(K), np.arange(K - 1)
+    h_parts = [(fns["H_knot"], kn, kn), (fns["H_int"], ki, ki)]
+    h_vals = [_map(fns["H_knot"], K)(Z, PAR_DM, lam_f, MU),
+              _map(fns["H_int"], K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH, PM, NU)]
+    j_parts = [(fns["J_knot"], kn, trip["knot"], n_r), (fns["J_int"], ki, trip["interval"], n_gap)]
+    j_vals = [_map(fns["J_knot"], K)(Z, PAR_DM), _map(fns["J_int"], K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH, PM)]
     if Kc:
         MUC = ca.reshape(ca.mtimes(S_C.T, lam_g), n_c, Kc)
-        Hc = ca.horzsplit(_map(fns["H_coll"], Kc)(ZC, PAR_C, MUC), nz)
-        for c, k in enumerate(kc):
-            Hk[k] = Hk[k] + Hc[c]
-    Hi = ca.horzsplit(_map(fns["H_int"], K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH, PM, NU), 2 * nz)
-    O = ca.MX(nz, nz)
-    H = ca.diagcat(*Hk)
-    H += ca.diagcat(*[b[:nz, :nz] for b in Hi], O) + ca.diagcat(O, *[b[nz:, nz:] for b in Hi])
-    upper = ca.diagcat(*[b[:nz, nz:] for b in Hi])  # block (k, k+1)
-    n_up = nz * (K - 1)
-    H += ca.vertcat(ca.horzcat(ca.MX(n_up, nz), upper), ca.MX(nz, n_x))
-    hess_lag = ca.Function("nlp_hess_l", [x, p_empty, lam_f, lam_g], [ca.triu(H)],
+        kc_ = np.asarray(kc, int)
+        h_parts.append((fns["H_coll"], np.arange(Kc), kc_))
+        h_vals.append(_map(fns["H_coll"], Kc)(ZC, PAR_C, MUC))
+        j_parts.append((fns["J_coll"], kc_, trip["collision"], n_c))
+        j_vals.append(_map(fns["J_coll"], Kc)(ZC, PAR_C))
+    H = _hessian_assembly(n_x, nz, h_parts, ca.vertcat(*[_nonzeros(v) for v in h_vals]))
+    hess_lag = ca.Function("nlp_hess_l", [x, p_empty, lam_f, lam_g], [H],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    Jk = ca.horzsplit(_map(fns["J_knot"], K)(Z, PAR_DM), nz)
-    Ji = ca.horzsplit(_map(fns["J_int"], K - 1)(Z[:, :-1], Z[:, 1:], QN0, QN1, HH, PM), 2 * nz)
-    n_gr = n_gap * (K - 1)
-    J_gap = (ca.horzcat(ca.diagcat(*[b[:, :nz] for b in Ji]), ca.MX(n_gr, nz)) +
-             ca.horzcat(ca.MX(n_gr, nz), ca.diagcat(*[b[:, nz:] for b in Ji])))
-    Jg = ca.mtimes(S_R, ca.diagcat(*Jk)) + ca.mtimes(S_G, J_gap) + S_X
-    if Kc:
-        Jc = ca.horzsplit(_map(fns["J_coll"], Kc)(ZC, PAR_C), nz)
-        Jg = Jg + ca.mtimes(S_C, ca.mtimes(ca.diagcat(*Jc), E))
+    Jg = _jacobian_assembly(n_g, n_x, nz, j_parts, trip["x"], ca.vertcat(*[_nonzeros(v) for v in j_vals], ca.DM(1.0)))
     jac_g = ca.Function("nlp_jac_g", [x, p_empty], [g, Jg], ["x", "p"], ["g", "jac_g_x"])
 
     # ---------------- bounds (named groups)
@@ -447,6 +440,97 @@ def _sparse(nrow: int, ncol: int, rows, cols, vals) -> ca.DM:
     m = csc_matrix((np.asarray(vals, float), (np.asarray(rows, int), np.asarray(cols, int))), shape=(nrow, ncol))
     m.sort_indices()
     return ca.DM(ca.Sparsity(nrow, ncol, m.indptr.tolist(), m.indices.tolist()), m.data.tolist())
+
+
+def _assemble(n_rows: int, n_cols: int, rows, cols, src, coef, v: ca.MX) -> ca.MX:
+    """The sparse matrix whose (rows[i], cols[i]) entry is the sum of ``coef[i] * v[src[i]]``
+    over i (``coef`` None: ones), as gathers of ``v``'s entries: one per contribution rank
+    (most entries have one or two contributions), each a copy of nonzeros at evaluation."""
+    rows, cols, src = (np.asarray(a, np.int64) for a in (rows, cols, src))
+    lin = cols * n_rows + rows  # column-major: CasADi's nonzero order
+    uniq, at = np.unique(lin, return_inverse=True)  # sorted: compressed columns directly
+    colind = np.searchsorted(uniq // n_rows, np.arange(n_cols + 1))
+    sp = ca.Sparsity(n_rows, n_cols, colind.tolist(), (uniq % n_rows).tolist())
+    order = np.argsort(at, kind="stable")
+    first = np.searchsorted(at[order], np.arange(len(uniq)))
+    rank = np.empty(len(at), np.int64)
+    rank[order] = np.arange(len(at)) - first[at[order]]
+    zero = v.numel()
+    ve = ca.vertcat(v, ca.MX(1, 1))  # an explicit zero where an entry has fewer contributions
+    total = None
+    for m in range(int(rank.max()) + 1 if len(rank) else 0):
+        sel = rank == m
+        idx = np.full(len(uniq), zero, np.int64)
+        idx[at[sel]] = src[sel]
+        term = ve[idx.tolist()]
+        if coef is not None and not np.all(np.asarray(coef)[sel] == 1.0):
+            c = np.zeros(len(uniq))
+            c[at[sel]] = np.asarray(coef, float)[sel]
+            term = ca.DM(c) * term
+        total = term if total is None else total + term
+    return ca.MX(sp, total if total is not None else ca.MX(0, 1))
+
+
+def _nonzeros(a: ca.MX) -> ca.MX:
+    """The nonzeros of ``a`` as a column (a cast of its sparsity, no copy)."""
+    return ca.sparsity_cast(a, ca.Sparsity.dense(a.nnz(), 1))
+
+
+def _block_entries(f: ca.Function) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of the nonzeros of ``f``'s first output, in CasADi's order (that of each
+    block in the output of ``f.map``)."""
+    r, c = f.sparsity_out(0).get_triplet()
+    return np.asarray(r, np.int64), np.asarray(c, np.int64)
+
+
+def _hessian_assembly(n_x: int, nz: int, parts, v: ca.MX) -> ca.MX:
+    """The upper triangle of the Lagrangian Hessian from the mapped blocks' nonzeros ``v``:
+    ``parts`` lists (block function, block index of each map column, knot of its first z) in
+    the order of ``v``; a block of an interval spans two knots' z."""
+    rows, cols, src = [], [], []
+    off = 0
+    for f, blocks, knots in parts:
+        r, c = _block_entries(f)
+        nb = len(r)
+        rows.append((knots[:, None] * nz + r[None, :]).ravel())
+        cols.append((knots[:, None] * nz + c[None, :]).ravel())
+        src.append((off + blocks[:, None] * nb + np.arange(nb)[None, :]).ravel())
+        off += len(blocks) * nb
+    rows, cols, src = np.concatenate(rows), np.concatenate(cols), np.concatenate(src)
+    up = rows <= cols
+    return _assemble(n_x, n_x, rows[up], cols[up], src[up], None, v)
+
+
+def _jacobian_assembly(n_g: int, n_x: int, nz: int, parts, x_trip, v: ca.MX) -> ca.MX:
+    """The constraint Jacobian from the mapped blocks' nonzeros ``v``: ``parts`` lists (block
+    function, knot of the first z of each map column, the groups' (row of g, column of the
+    stacked residuals, coefficient) triplets of that stage, residual rows per column) in the
+    order of ``v``; ``x_trip`` the triplets of the rows linear in x (their coefficients are the
+    Jacobian's, on the constant 1 that ends ``v``)."""
+    rows, cols, src, coef = [], [], [], []
+    off = 0
+    for f, knots, (g_rows, r_cols, r_coef), n_res in parts:
+        r, c = _block_entries(f)
+        nb = len(r)
+        order = np.argsort(r, kind="stable")  # the block's nonzeros residual row by residual row
+        start = np.searchsorted(r[order], np.arange(n_res + 1))
+        g_rows, r_cols = np.asarray(g_rows, np.int64), np.asarray(r_cols, np.int64)
+        blk, res = r_cols // n_res, r_cols % n_res  # map column and residual row of each selection
+        cnt = start[res + 1] - start[res]
+        e = np.repeat(np.arange(len(g_rows)), cnt)
+        j = order[start[res[e]] + np.arange(len(e)) - np.repeat(np.cumsum(cnt) - cnt, cnt)]
+        rows.append(g_rows[e])
+        cols.append(knots[blk[e]] * nz + c[j])
+        src.append(off + blk[e] * nb + j)
+        coef.append(np.asarray(r_coef, float)[e])
+        off += len(knots) * nb
+    xr, xc, xv = (np.asarray(a) for a in x_trip)
+    rows.append(xr.astype(np.int64))
+    cols.append(xc.astype(np.int64))
+    src.append(np.full(len(xr), off, np.int64))
+    coef.append(xv.astype(float))
+    return _assemble(n_g, n_x, np.concatenate(rows), np.concatenate(cols), np.concatenate(src),
+                     np.concatenate(coef), v)
 
 
 def _compile_all(fns: dict, progress=None) -> dict:
