@@ -378,10 +378,10 @@ def transcribe(problem: DanceProblem, coll_pairs=None, proxies=None, codegen: bo
         h_vals.append(_map(fns["H_coll"], Kc)(ZC, PAR_C, MUC))
         j_parts.append((fns["J_coll"], kc_, trip["collision"], n_c))
         j_vals.append(_map(fns["J_coll"], Kc)(ZC, PAR_C))
-    H = _hessian_assembly(n_x, nz, h_parts, ca.vertcat(*[_nonzeros(v) for v in h_vals]))
+    H = _hessian_assembly(n_x, nz, h_parts, [_nonzeros(v) for v in h_vals])
     hess_lag = ca.Function("nlp_hess_l", [x, p_empty, lam_f, lam_g], [H],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    Jg = _jacobian_assembly(n_g, n_x, nz, j_parts, trip["x"], ca.vertcat(*[_nonzeros(v) for v in j_vals], ca.DM(1.0)))
+    Jg = _jacobian_assembly(n_g, n_x, nz, j_parts, trip["x"], [_nonzeros(v) for v in j_vals] + [ca.DM(1.0)])
     jac_g = ca.Function("nlp_jac_g", [x, p_empty], [g, Jg], ["x", "p"], ["g", "jac_g_x"])
 
     # ---------------- bounds (named groups)
@@ -442,10 +442,11 @@ def _sparse(nrow: int, ncol: int, rows, cols, vals) -> ca.DM:
     return ca.DM(ca.Sparsity(nrow, ncol, m.indptr.tolist(), m.indices.tolist()), m.data.tolist())
 
 
-def _assemble(n_rows: int, n_cols: int, rows, cols, src, coef, v: ca.MX) -> ca.MX:
+def _assemble(n_rows: int, n_cols: int, rows, cols, src, coef, parts: list) -> ca.MX:
     """The sparse matrix whose (rows[i], cols[i]) entry is the sum of ``coef[i] * v[src[i]]``
-    over i (``coef`` None: ones), as gathers of ``v``'s entries: one per contribution rank
-    (most entries have one or two contributions), each a copy of nonzeros at evaluation."""
+    over i (``coef`` None: ones), ``v`` the column stacking ``parts`` (MX or DM columns), as
+    gathers of ``v``'s entries: one per contribution rank (most entries have one or two
+    contributions), each a copy of nonzeros at evaluation."""
     rows, cols, src = (np.asarray(a, np.int64) for a in (rows, cols, src))
     lin = cols * n_rows + rows  # column-major: CasADi's nonzero order
     uniq, at = np.unique(lin, return_inverse=True)  # sorted: compressed columns directly
@@ -455,8 +456,8 @@ def _assemble(n_rows: int, n_cols: int, rows, cols, src, coef, v: ca.MX) -> ca.M
     first = np.searchsorted(at[order], np.arange(len(uniq)))
     rank = np.empty(len(at), np.int64)
     rank[order] = np.arange(len(at)) - first[at[order]]
-    zero = v.numel()
-    ve = ca.vertcat(v, ca.MX(1, 1))  # an explicit zero where an entry has fewer contributions
+    zero = sum(int(a.numel()) for a in parts)
+    ve = ca.vertcat(*parts, ca.DM(0.0))  # an explicit (dense) zero where an entry has fewer contributions
     total = None
     for m in range(int(rank.max()) + 1 if len(rank) else 0):
         sel = rank == m
@@ -483,8 +484,8 @@ def _block_entries(f: ca.Function) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(r, np.int64), np.asarray(c, np.int64)
 
 
-def _hessian_assembly(n_x: int, nz: int, parts, v: ca.MX) -> ca.MX:
-    """The upper triangle of the Lagrangian Hessian from the mapped blocks' nonzeros ``v``:
+def _hessian_assembly(n_x: int, nz: int, parts, v: list) -> ca.MX:
+    """The upper triangle of the Lagrangian Hessian from the mapped blocks' nonzeros ``v`` (a list of columns):
     ``parts`` lists (block function, block index of each map column, knot of its first z) in
     the order of ``v``; a block of an interval spans two knots' z."""
     rows, cols, src = [], [], []
@@ -501,8 +502,8 @@ def _hessian_assembly(n_x: int, nz: int, parts, v: ca.MX) -> ca.MX:
     return _assemble(n_x, n_x, rows[up], cols[up], src[up], None, v)
 
 
-def _jacobian_assembly(n_g: int, n_x: int, nz: int, parts, x_trip, v: ca.MX) -> ca.MX:
-    """The constraint Jacobian from the mapped blocks' nonzeros ``v``: ``parts`` lists (block
+def _jacobian_assembly(n_g: int, n_x: int, nz: int, parts, x_trip, v: list) -> ca.MX:
+    """The constraint Jacobian from the mapped blocks' nonzeros ``v`` (a list of columns): ``parts`` lists (block
     function, knot of the first z of each map column, the groups' (row of g, column of the
     stacked residuals, coefficient) triplets of that stage, residual rows per column) in the
     order of ``v``; ``x_trip`` the triplets of the rows linear in x (their coefficients are the
