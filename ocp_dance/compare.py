@@ -275,11 +275,11 @@ def run_lane(method: str, prob, out: Path, prep, sub: Callable[[str], None], str
     return lane
 
 
-def _lane_child(conn, method: str, prob, out: Path, prep, stress_trials: int) -> None:
-    """A forked process's :func:`run_lane` (its stress trials on one worker): its progress
-    lines, then the Lane (or the error)."""
+def _lane_child(conn, method: str, prob, out: Path, prep, stress_trials: int, stress_jobs: int = 1) -> None:
+    """A forked process's :func:`run_lane` (its stress trials on ``stress_jobs`` workers): its
+    progress lines, then the Lane (or the error)."""
     try:
-        lane = run_lane(method, prob, out, prep, lambda m: conn.send(("line", m)), stress_trials, 1)
+        lane = run_lane(method, prob, out, prep, lambda m: conn.send(("line", m)), stress_trials, stress_jobs)
         conn.send(("lane", lane))
     except BaseException as e:  # noqa: BLE001 - reported to the parent, which goes on
         conn.send(("error", f"{type(e).__name__}: {e}"))
@@ -292,7 +292,8 @@ class LaneProcess:
     ``sub`` as they come (a relay thread), :meth:`join` returns its Lane. A process that dies or
     raises gives a failed Lane (the comparison goes on without that motion)."""
 
-    def __init__(self, method: str, prob, out: Path, prep, sub: Callable[[str], None], stress_trials: int):
+    def __init__(self, method: str, prob, out: Path, prep, sub: Callable[[str], None], stress_trials: int,
+                 stress_jobs: int = 1):
         import multiprocessing as mp
         import threading
 
@@ -300,7 +301,7 @@ class LaneProcess:
         self.method, self.out, self.sub = method, out, sub
         self.result: tuple[str, Any] | None = None
         parent, child = ctx.Pipe(duplex=False)
-        self.proc = ctx.Process(target=_lane_child, args=(child, method, prob, out, prep, stress_trials),
+        self.proc = ctx.Process(target=_lane_child, args=(child, method, prob, out, prep, stress_trials, stress_jobs),
                                 name=f"ocp-dance {method}")
         self.proc.start()
         child.close()
@@ -370,7 +371,7 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
         truth: the synthetic dancer's ground truth (whole dance) for the timeline, or None
             (then regenerated for a synthetic capture).
         stress_trials: trials per condition of the robustness suite on each motion (0: skipped).
-        stress_jobs: its worker processes (the OCP's; the baseline's one when ``jobs`` > 1).
+        stress_jobs: its worker processes (per method, whether or not the lanes run side by side).
         jobs: 2 or more: the baseline's lane (generation, MuJoCo, stress) in a forked process
             while this one runs the OCP's (not when the OCP warm-starts from the baseline's
             motion); the results are the same as one after the other.
@@ -400,7 +401,10 @@ def run_compare(prob, out: str | Path, progress: Callable[[str], None] | None = 
     if apart:
         with one_thread_each():
             st(f"baseline, in a process of its own: {what} -> {out / 'baseline'}")
-            other = LaneProcess("baseline", prob, out, prep, lambda m: sub(f"[baseline] {m}"), stress_trials)
+            # its stress trials on as many workers as the OCP's: the lane that ends first leaves
+            # its core to the other's trials (on one worker the baseline's trials ran alone at the end)
+            other = LaneProcess("baseline", prob, out, prep, lambda m: sub(f"[baseline] {m}"), stress_trials,
+                                stress_jobs)
             st(f"OCP, at the same time: {what} -> {out / 'ocp'}")
             lanes["ocp"] = run_lane("ocp", prob, out, prep, lambda m: sub(f"[OCP] {m}"), stress_trials, stress_jobs)
             lanes = {"baseline": other.join(), **lanes}
