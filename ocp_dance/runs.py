@@ -335,6 +335,7 @@ def landing_deviation(prep, steps: list[dict], margins) -> list[dict]:
     from .ocp.problem import nominal_body
     from .ocp.transcription import default_proxies
     from .robots.proxies import sphere_distances
+    from .scale import step_check_times
 
     robot = prep.robot
     proxies = default_proxies(robot)
@@ -344,7 +345,7 @@ def landing_deviation(prep, steps: list[dict], margins) -> list[dict]:
     for s_ in steps:
         out.append({k: s_[k] for k in ("step", "foot", "tf_s", "err_m", "yaw_err_rad")})
         st = by_tf.get(round(s_["tf_s"], 9)) or min(prep.tasks.steps, key=lambda x: abs(x.tf - s_["tf_s"]))
-        times.append(np.linspace(st.t0, st.tf, max(3, int(round((st.tf - st.t0) / 0.02)) + 1)))
+        times.append(step_check_times(st))
     if not len(proxies.pairs) or not out:
         return out
     # one nominal for every STEP's samples (the task processors run once, not once per STEP)

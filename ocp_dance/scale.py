@@ -70,6 +70,13 @@ CLEARANCE_TOL = 1e-4
 CHECK_DT = 0.02
 
 
+def step_check_times(st: Step) -> np.ndarray:
+    """[s] where a STEP's nominal is checked for the legs' clearance (here and in
+    :func:`ocp_dance.runs.landing_deviation`): from its t0 to its tf every ~:data:`CHECK_DT`,
+    at least 3 samples."""
+    return np.linspace(st.t0, st.tf, max(3, int(round((st.tf - st.t0) / CHECK_DT)) + 1))
+
+
 def dancer_leg_length(capture: Capture, markers, floor_z: float = 0.0) -> float:
     """Dancer's leg length [m]: median height of the hip points above the floor.
 
@@ -179,13 +186,12 @@ def lateral_target(s: float, w_d: float, w_r: float, scale: float) -> tuple[floa
 
 def _legs_clearance(robot, seq: TaskSequence, st: Step, kit) -> np.ndarray:
     """(N,) [m] smallest distance between the legs' proxy spheres at each sample of the
-    nominal of ``st`` (leg IK of the task motion, sampled as
-    :func:`ocp_dance.runs.landing_deviation` does: from t0 to tf every ~``CHECK_DT``)."""
+    nominal of ``st`` (leg IK of the task motion) at :func:`step_check_times`."""
     from .ocp.problem import nominal_body
     from .robots.proxies import sphere_distances
 
     proxies, data = kit
-    t = np.linspace(st.t0, st.tf, max(3, int(round((st.tf - st.t0) / CHECK_DT)) + 1))
+    t = step_check_times(st)
     if not len(proxies.pairs):
         return np.full(len(t), np.inf)
     # the tasks up to this STEP (later ones do not change its nominal) and every SQUAT

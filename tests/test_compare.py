@@ -425,6 +425,7 @@ def test_landing_deviation_is_each_steps_own_nominal_clearance(tmp_path):
     from ocp_dance.problem import load_problem
     from ocp_dance.robots.proxies import sphere_distances
     from ocp_dance.runs import landing_deviation
+    from ocp_dance.scale import step_check_times
 
     (tmp_path / "p.toml").write_text(SHORT.replace("end_s = 2.0", "end_s = 6.0"))
     prob = load_problem(tmp_path / "p.toml")
@@ -437,7 +438,7 @@ def test_landing_deviation_is_each_steps_own_nominal_clearance(tmp_path):
     proxies, data = default_proxies(prep.robot), prep.robot.model.createData()
     clearances = []
     for row, st in zip(rows, prep.tasks.steps):
-        t = np.linspace(st.t0, st.tf, max(3, int(round((st.tf - st.t0) / 0.02)) + 1))
+        t = step_check_times(st)
         own = min(float(np.min(sphere_distances(prep.robot, proxies, q, data)))
                   for q in nominal_body(prep.robot, prep.tasks, t))
         assert row["nominal_leg_clearance_m"] == pytest.approx(own, abs=1e-9)

@@ -448,6 +448,7 @@ def _assemble(n_rows: int, n_cols: int, rows, cols, src, coef, parts: list) -> c
     gathers of ``v``'s entries: one per contribution rank (most entries have one or two
     contributions), each a copy of nonzeros at evaluation."""
     rows, cols, src = (np.asarray(a, np.int64) for a in (rows, cols, src))
+    coef = None if coef is None else np.asarray(coef, float)
     lin = cols * n_rows + rows  # column-major: CasADi's nonzero order
     uniq, at = np.unique(lin, return_inverse=True)  # sorted: compressed columns directly
     colind = np.searchsorted(uniq // n_rows, np.arange(n_cols + 1))
@@ -464,9 +465,9 @@ def _assemble(n_rows: int, n_cols: int, rows, cols, src, coef, parts: list) -> c
         idx = np.full(len(uniq), zero, np.int64)
         idx[at[sel]] = src[sel]
         term = ve[idx.tolist()]
-        if coef is not None and not np.all(np.asarray(coef)[sel] == 1.0):
+        if coef is not None and not np.all(coef[sel] == 1.0):
             c = np.zeros(len(uniq))
-            c[at[sel]] = np.asarray(coef, float)[sel]
+            c[at[sel]] = coef[sel]
             term = ca.DM(c) * term
         total = term if total is None else total + term
     return ca.MX(sp, total if total is not None else ca.MX(0, 1))
@@ -485,9 +486,9 @@ def _block_entries(f: ca.Function) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _hessian_assembly(n_x: int, nz: int, parts, v: list) -> ca.MX:
-    """The upper triangle of the Lagrangian Hessian from the mapped blocks' nonzeros ``v`` (a list of columns):
-    ``parts`` lists (block function, block index of each map column, knot of its first z) in
-    the order of ``v``; a block of an interval spans two knots' z."""
+    """The upper triangle of the Lagrangian Hessian from the mapped blocks' nonzeros ``v`` (a
+    list of columns): ``parts`` lists (block function, block index of each map column, knot of
+    its first z) in the order of ``v``; a block of an interval spans two knots' z."""
     rows, cols, src = [], [], []
     off = 0
     for f, blocks, knots in parts:
@@ -503,10 +504,10 @@ def _hessian_assembly(n_x: int, nz: int, parts, v: list) -> ca.MX:
 
 
 def _jacobian_assembly(n_g: int, n_x: int, nz: int, parts, x_trip, v: list) -> ca.MX:
-    """The constraint Jacobian from the mapped blocks' nonzeros ``v`` (a list of columns): ``parts`` lists (block
-    function, knot of the first z of each map column, the groups' (row of g, column of the
-    stacked residuals, coefficient) triplets of that stage, residual rows per column) in the
-    order of ``v``; ``x_trip`` the triplets of the rows linear in x (their coefficients are the
+    """The constraint Jacobian from the mapped blocks' nonzeros ``v`` (a list of columns):
+    ``parts`` lists (block function, knot of the first z of each map column, the groups' (row
+    of g, column of the stacked residuals, coefficient) triplets of that stage, residual rows
+    per column) in the order of ``v``; ``x_trip`` the triplets of the rows linear in x (their coefficients are the
     Jacobian's, on the constant 1 that ends ``v``)."""
     rows, cols, src, coef = [], [], [], []
     off = 0

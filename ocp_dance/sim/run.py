@@ -32,7 +32,6 @@ the current joint state); ``pushes``, external forces on the root body (the wais
 from __future__ import annotations
 
 import math
-
 import time
 from dataclasses import dataclass, field
 from types import SimpleNamespace

@@ -129,7 +129,8 @@ def _dancer_markers(path: Path, motion: Motion, prep=None) -> tuple[dict[str, np
                                                     "the folder where `ocp-dance solve` ran)")
         prep = prepare(load_problem(name))
     if prep.robot.name != motion.robot:
-        raise InputError(path, "stats.problem", f"problem {name} is for {prep.robot.name}, the motion for {motion.robot}")
+        raise InputError(path, "stats.problem", f"problem {prep.problem.path} is for {prep.robot.name}, "
+                                                f"the motion for {motion.robot}")
     floor = float(prep.recognition.floor_z)
     out = {}
     for marker, p in prep.capture.points.items():
@@ -151,7 +152,7 @@ def _inputs(motion_path: str | Path, compare: str | Path | None, markers: bool, 
             raise InputError(cpath, "robot", f"{motion.robot} like {path}, got {cmotion.robot!r}")
         role = cmotion.method if cmotion.method != motion.method else f"{cmotion.method}_compare"
         shown.append(_Shown(role, cpath, cmotion, crobot, COMPARE_OFFSET_Y, COMPARE_COLOR))
-    if markers:  # last: it runs the pipeline's preparation (seconds)
+    if markers:  # last: without ``prep`` it runs the pipeline's preparation (seconds)
         shown[0].markers, shown[0].marker_t = _dancer_markers(path, motion, prep)
     return shown
 
