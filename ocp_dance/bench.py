@@ -14,6 +14,13 @@ process and one after the other (so the machine's load is shared alike):
    (:func:`pinocchio_limit`: per knot, the analytic centroidal-dynamics derivatives, the RNEA
    derivatives, the two soles' frame Jacobians and the frame placements, on the OCP's own
    model, times the whole dance's knots);
+7. the linear algebra of a structure-exploiting solver against IPOPT's (:func:`kkt_probe`):
+   FATROP (casadi's, a Riccati recursion over the stages) and IPOPT with MUMPS on one
+   synthetic multiple-shooting OCP with the stage dimensions the transcription would have in
+   FATROP's stage form (state: dq, v, a, stance poses; control: corner-ray weights, the
+   acceleration increment of every free direction, stance jumps; the excerpt's own rows per
+   knot and the density of its Jacobian), beside the excerpt's own IPOPT + MUMPS time per
+   knot-iteration (its wall time less the derivative evaluations);
 
 and reports, for each OCP run: knots, windows, build time (transcription + solver set-up,
 including any C compilation; ``compile_cache_hit`` tells), solve time, iterations, time per
@@ -35,7 +42,7 @@ import json
 import time
 from pathlib import Path
 
-__all__ = ["run_bench", "doubled", "pinocchio_limit"]
+__all__ = ["run_bench", "doubled", "kkt_probe", "pinocchio_limit"]
 
 
 def doubled(seq, upper_t, upper_q):
@@ -107,6 +114,120 @@ def pinocchio_limit(model, sole_frames, n_samples: int = 200, seed: int = 0) -> 
             "n_samples": n_samples}
 
 
+def kkt_probe(nx: int, nu: int, n_eq: int, n_ineq: int, n_stages: int = 60, density: float = 0.25,
+              max_iter: int = 15, seed: int = 0) -> dict:
+    """Per stage and iteration [s], the search-direction time of FATROP and of IPOPT with MUMPS
+    on one synthetic OCP: ``n_stages`` stages of ``nx`` states and ``nu`` controls, dynamics
+    ``x_k+1 = A x_k + B u_k + 0.01 sin(x_k)``, per stage ``n_eq`` equality and ``n_ineq``
+    two-sided inequality rows linear in (x_k, u_k) with a small quadratic term, the blocks
+    random with ``density`` of nonzeros, a quadratic cost with a cosine term, a fixed initial
+    state; ``max_iter`` iterations of each solver from the same start (iterations, not
+    convergence: the linear algebra per iteration is what is compared).
+
+    FATROP's figure is its own ``compute_sd_time`` (factorisations and solves of the Riccati
+    recursion, regularisation retries included); IPOPT's is its wall time less casadi's
+    function evaluations (MUMPS, IPOPT's own vector work). Returned with the dimensions and
+    the blasfeo kernels FATROP runs on (casadi's wheel: ``generic`` 4x4 C kernels unless it
+    ships an optimised target)."""
+    import casadi as ca
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+
+    def sparse_block(r, c):
+        return rng.standard_normal((r, c)) * (rng.random((r, c)) < density)
+
+    A = np.eye(nx) + 0.1 * sparse_block(nx, nx) / np.sqrt(nx)
+    B = 0.1 * sparse_block(nx, nu)
+    C, D = sparse_block(n_eq, nx + nu), sparse_block(n_ineq, nx + nu)
+    xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+    xu = ca.vertcat(xs, us)
+    dyn = ca.Function("F", [xs, us], [ca.mtimes(ca.DM(A), xs) + ca.mtimes(ca.DM(B), us) + 0.01 * ca.sin(xs)])
+    path = ca.Function("G", [xs, us], [ca.vertcat(ca.mtimes(ca.DM(C), xu) + 0.01 * ca.sumsqr(xs), ca.mtimes(ca.DM(D), xu))])
+    cost = ca.Function("L", [xs, us], [ca.sumsqr(xu) + 0.1 * ca.sum1(ca.cos(xs))])
+    N = n_stages - 1
+    X = [ca.SX.sym(f"x{k}", nx) for k in range(n_stages)]
+    U = [ca.SX.sym(f"u{k}", nu) for k in range(n_stages)]
+    w, g, lbg, ubg, f = [], [], [], [], 0
+    for k in range(n_stages):
+        w += [X[k], U[k]]
+        if k < N:  # FATROP's gap-closing form: x_k+1 - F(x_k, u_k)
+            g.append(X[k + 1] - dyn(X[k], U[k]))
+            lbg += [0.0] * nx
+            ubg += [0.0] * nx
+        g.append(path(X[k], U[k]))
+        lbg += [0.0] * n_eq + [-1.0] * n_ineq
+        ubg += [0.0] * n_eq + [1.0] * n_ineq
+        f += cost(X[k], U[k])
+    nlp = {"x": ca.vertcat(*w), "f": f, "g": ca.vertcat(*g)}
+    n = nlp["x"].numel()
+    lbx, ubx = np.full(n, -10.0), np.full(n, 10.0)
+    lbx[:nx] = ubx[:nx] = 0.5
+    args = dict(x0=0.0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    out = {"nx": nx, "nu": nu, "n_eq": n_eq, "n_ineq": n_ineq, "n_stages": n_stages, "density": density,
+           "max_iter": max_iter, "blasfeo_kernels": _blasfeo_kernels()}
+    fat = ca.nlpsol("probe_fatrop", "fatrop", nlp, {
+        "structure_detection": "manual", "N": N, "nx": [nx] * n_stages, "nu": [nu] * n_stages,
+        "ng": [n_eq + n_ineq] * n_stages, "print_time": False,
+        "fatrop": {"max_iter": max_iter, "print_level": 0, "tol": 1e-8}})
+    fat(**args)
+    st = fat.stats()
+    its = max(int(st["iter_count"]), 1)
+    out["fatrop_iterations"] = its
+    out["fatrop_sd_per_stage_iteration_s"] = float(st["fatrop"]["compute_sd_time"]) / its / n_stages
+    ip = ca.nlpsol("probe_ipopt", "ipopt", nlp, {"print_time": False, "ipopt": {
+        "linear_solver": "mumps", "max_iter": max_iter, "print_level": 0, "tol": 1e-8, "mu_strategy": "monotone",
+        "mumps_permuting_scaling": 0, "mumps_scaling": 0, "mumps_pivot_order": 6}})
+    t0 = time.perf_counter()
+    ip(**args)
+    wall = time.perf_counter() - t0
+    st = ip.stats()
+    its = max(int(st["iter_count"]), 1)
+    evals = sum(float(v) for k, v in st.items() if k.startswith("t_wall_nlp"))
+    out["ipopt_iterations"] = its
+    out["ipopt_sd_per_stage_iteration_s"] = max(wall - evals, 0.0) / its / n_stages
+    out["fatrop_over_ipopt"] = out["fatrop_sd_per_stage_iteration_s"] / max(out["ipopt_sd_per_stage_iteration_s"], 1e-12)
+    return out
+
+
+def _blasfeo_kernels() -> str:
+    """Which blasfeo target casadi's FATROP links: "optimised" when the library has the wide
+    AVX kernels (``kernel_dgemm_nt_8x4`` or wider), else "generic" (4x4 C kernels)."""
+    import ctypes
+    from pathlib import Path as _P
+
+    import casadi
+
+    lib = next(iter(sorted(_P(casadi.__file__).parent.glob("libblasfeo.so*"))), None)
+    if lib is None:
+        return "unknown"
+    try:
+        h = ctypes.CDLL(str(lib))
+    except OSError:
+        return "unknown"
+    wide = any(hasattr(h, f"kernel_dgemm_nt_{m}x4_lib4") for m in (8, 12))
+    return "optimised" if wide else "generic"
+
+
+def _stage_dims(nlp) -> dict:
+    """The stage dimensions the Nlp would have in FATROP's stage form (see :func:`kkt_probe`)
+    and the density of its Jacobian's stage blocks."""
+    import numpy as np
+
+    K = nlp.problem.n_knots
+    nv = len(nlp.tv_free)
+    nz = len(nlp.lbx) // K
+    nx = 3 * nv + 6  # dq, v, a, stance poses
+    nu = (nz - nx - 6) + nv + 6  # corner-ray weights, every free direction's acceleration increment, stance jumps
+    eq = nlp.lbg == nlp.ubg
+    gap = sum(sl.stop - sl.start for name, sl in nlp.g_groups.items() if name in ("integration", "stance_hold"))
+    n_eq = max(int(round((int(eq.sum()) - gap) / K)), 0)
+    n_ineq = int(round(int((~eq).sum()) / K))
+    nnz = nlp.functions["jac_g"].sparsity_out(1).nnz()
+    density = min(1.0, nnz / K / max((n_eq + n_ineq + nx) * (nz + nx), 1))
+    return {"nx": nx, "nu": nu, "n_eq": n_eq, "n_ineq": n_ineq, "density": float(density)}
+
+
 def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: bool = False, progress=None) -> dict:
     """Run the benchmark; returns the report dict (see the module docstring)."""
     from .baseline.generate import generate, options_from_table
@@ -160,6 +281,13 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
                      upper=upper, rest_end=False, **kw)
     r = solve(p, codegen=opts.codegen)
     rep["excerpt"] = _ocp_figures(r, time.perf_counter() - t0, p.n_knots, 1)
+    tw = r.stats.get("t_wall", {})
+    evals = sum(float(v) for k, v in tw.items() if k.startswith("t_wall_nlp"))
+    callback = sum(float(v) for k, v in tw.items() if k.startswith("t_wall_callback"))  # the best-iterate record
+    rep["excerpt"]["solver_per_knot_iteration_s"] = (max(float(tw.get("t_wall_total", 0.0)) - evals - callback, 0.0)
+                                                    / max(r.iterations, 1) / p.n_knots)
+    rep["excerpt"]["evaluations_per_knot_iteration_s"] = evals / max(r.iterations, 1) / p.n_knots
+    stage_dims = _stage_dims(r.nlp)
     twin_model = r.nlp.twin.model  # the model the OCP's dynamics use (free + driven joints)
 
     say("bench: OCP over the whole dance")
@@ -188,6 +316,8 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
     lim["per_iteration_s"] = lim["per_knot_s"] * lim["n_knots"]
     rep["limit"] = lim
     rep["solver"] = "ipopt"
+    say("bench: FATROP and IPOPT linear algebra at the OCP's stage dimensions")
+    rep["kkt_probe"] = kkt_probe(**stage_dims)
     e, f = rep["excerpt"], rep["full"]
     rep["ratios"] = {
         "full_over_excerpt_knots": f["n_knots"] / e["n_knots"],
@@ -258,6 +388,14 @@ def format_bench(rep: dict) -> list[str]:
                    f"{r['full_per_knot_iteration_over_limit']:.0f}")
         out.append(f"  doubled / whole dance (wall): {r['double_over_full']:.2f} (build + solve sums "
                    f"{r['double_over_full_sums']:.2f})")
+    if "kkt_probe" in rep:
+        kp, e = rep["kkt_probe"], rep["excerpt"]
+        out.append(f"  search direction per stage-iteration at the OCP's stage dimensions (nx {kp['nx']}, nu {kp['nu']}, "
+                   f"{kp['n_eq']} equality and {kp['n_ineq']} inequality rows, density {kp['density']:.2f}): FATROP "
+                   f"{1e3 * kp['fatrop_sd_per_stage_iteration_s']:.2f} ms (blasfeo {kp['blasfeo_kernels']} kernels), "
+                   f"IPOPT/MUMPS {1e3 * kp['ipopt_sd_per_stage_iteration_s']:.2f} ms on the same synthetic OCP; the "
+                   f"excerpt's own IPOPT/MUMPS {1e3 * e['solver_per_knot_iteration_s']:.2f} ms and derivative "
+                   f"evaluations {1e3 * e['evaluations_per_knot_iteration_s']:.2f} ms per knot-iteration")
     if "full_ocp_over_baseline" in r:
         out.append(f"  OCP (whole dance, wall) / baseline: {r['full_ocp_over_baseline']:.2f} (build + solve sums "
                    f"{r['full_sums_over_baseline']:.2f}); interim target {rep['target_build_solve_s']:.0f} s: "

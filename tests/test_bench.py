@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ocp_dance.bench import doubled, pinocchio_limit
+from ocp_dance.bench import doubled, kkt_probe, pinocchio_limit
 from ocp_dance.robots import load_robot
 from ocp_dance.tasks.model import Squat, Stand, Step, TaskSequence
 from ocp_dance.tasks.processors import support_phases
@@ -46,3 +46,13 @@ def test_pinocchio_limit_times_each_algorithm():
     by = lim["per_knot_by_algorithm_s"]
     assert set(by) == {"centroidal_dynamics_derivatives", "rnea_derivatives", "sole_jacobians", "frame_placements"}
     assert all(v > 0 for v in by.values()) and lim["per_knot_s"] == pytest.approx(sum(by.values()))
+
+
+def test_kkt_probe_solves_one_stage_problem_with_both_solvers():
+    # FATROP must accept the gap-closing stage form it is given (a structure it cannot handle
+    # raises), and both solvers must have iterated on the same problem
+    kp = kkt_probe(4, 3, 1, 2, n_stages=5, max_iter=5)
+    assert (kp["nx"], kp["nu"], kp["n_eq"], kp["n_ineq"], kp["n_stages"]) == (4, 3, 1, 2, 5)
+    assert kp["fatrop_iterations"] >= 1 and kp["ipopt_iterations"] >= 1
+    assert kp["fatrop_sd_per_stage_iteration_s"] > 0 and kp["ipopt_sd_per_stage_iteration_s"] > 0
+    assert kp["blasfeo_kernels"] in ("generic", "optimised")
