@@ -284,7 +284,7 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
     tw = r.stats.get("t_wall", {})
     evals = sum(float(v) for k, v in tw.items() if k.startswith("t_wall_nlp"))
     callback = sum(float(v) for k, v in tw.items() if k.startswith("t_wall_callback"))  # the best-iterate record
-    rep["excerpt"]["solver_per_knot_iteration_s"] = (max(float(tw.get("t_wall_total", 0.0)) - evals - callback, 0.0)
+    rep["excerpt"]["solver_per_knot_iteration_s"] = (max(float(r.solve_time) - evals - callback, 0.0)
                                                     / max(r.iterations, 1) / p.n_knots)
     rep["excerpt"]["evaluations_per_knot_iteration_s"] = evals / max(r.iterations, 1) / p.n_knots
     stage_dims = _stage_dims(r.nlp)
