@@ -42,7 +42,7 @@ import json
 import time
 from pathlib import Path
 
-__all__ = ["run_bench", "doubled", "kkt_probe", "pinocchio_limit"]
+__all__ = ["TARGETS", "run_bench", "doubled", "kkt_probe", "pinocchio_limit", "target_verdicts"]
 
 
 def doubled(seq, upper_t, upper_q):
@@ -335,7 +335,19 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
         rep["ratios"]["full_ocp_over_baseline"] = f["wall_s"] / rep["baseline_s"]
         rep["ratios"]["full_sums_over_baseline"] = f["build_solve_s"] / rep["baseline_s"]
     rep["target_build_solve_s"] = 60.0
+    rep["targets"] = target_verdicts(rep["ratios"])
     return rep
+
+
+#: The speed targets of the OCP (each an upper bound on a ratio of ``rep["ratios"]``).
+TARGETS = {"full_ocp_over_baseline": 0.2, "full_per_iteration_over_limit": 5.0, "double_over_full": 2.2}
+
+
+def target_verdicts(ratios: dict) -> dict:
+    """{ratio: {"value", "target", "met"}} of the :data:`TARGETS` among ``ratios`` (a ratio the
+    run did not measure, e.g. without the baseline, is left out)."""
+    return {name: {"value": float(ratios[name]), "target": limit, "met": bool(ratios[name] <= limit)}
+            for name, limit in TARGETS.items() if name in ratios}
 
 
 def _ocp_figures(r, wall: float, n_knots: int, n_windows: int) -> dict:
@@ -400,6 +412,8 @@ def format_bench(rep: dict) -> list[str]:
         out.append(f"  OCP (whole dance, wall) / baseline: {r['full_ocp_over_baseline']:.2f} (build + solve sums "
                    f"{r['full_sums_over_baseline']:.2f}); interim target {rep['target_build_solve_s']:.0f} s: "
                    f"{'met' if rep['full']['wall_s'] <= rep['target_build_solve_s'] else 'NOT met'}")
+    for name, t in rep.get("targets", {}).items():
+        out.append(f"  target {name} <= {t['target']:g}: {t['value']:.2f}, {'met' if t['met'] else 'NOT met'}")
     return out
 
 

@@ -145,6 +145,12 @@ def cmd_bench(args) -> int:
     if args.json:
         _write_atomic(Path(args.json), lambda p: p.write_text(dumps(rep) + "\n"))
         _say(f"wrote {args.json}")
+    missed = [n for n, t in rep.get("targets", {}).items() if not t["met"]]
+    if args.check and missed:
+        import sys
+
+        print(f"ocp-dance: bench: target(s) not met: {', '.join(missed)}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -414,6 +420,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--excerpt", type=float, default=9.0, help="[s] length of the excerpt (default 9)")
     p.add_argument("--no-baseline", action="store_true", help="skip the baseline run")
     p.add_argument("--json", default=None, help="also write the report to this JSON file")
+    p.add_argument("--check", action="store_true", help="exit 1 when a speed target is not met "
+                   "(ocp_dance.bench.TARGETS: OCP / baseline <= 0.2, per iteration <= 5x the limit, doubled / "
+                   "whole <= 2.2)")
     p.set_defaults(func=cmd_bench)
 
     from .viz.view import register as register_view

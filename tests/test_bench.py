@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ocp_dance.bench import doubled, kkt_probe, pinocchio_limit
+from ocp_dance.bench import TARGETS, doubled, kkt_probe, pinocchio_limit, target_verdicts
 from ocp_dance.robots import load_robot
 from ocp_dance.tasks.model import Squat, Stand, Step, TaskSequence
 from ocp_dance.tasks.processors import support_phases
@@ -56,3 +56,10 @@ def test_kkt_probe_solves_one_stage_problem_with_both_solvers():
     assert kp["fatrop_iterations"] >= 1 and kp["ipopt_iterations"] >= 1
     assert kp["fatrop_sd_per_stage_iteration_s"] > 0 and kp["ipopt_sd_per_stage_iteration_s"] > 0
     assert kp["blasfeo_kernels"] in ("generic", "optimised")
+
+
+def test_target_verdicts_compare_each_measured_ratio_with_its_bound():
+    v = target_verdicts({"full_ocp_over_baseline": 1.03, "double_over_full": 2.2, "full_over_excerpt_knots": 4.2})
+    assert set(v) == {"full_ocp_over_baseline", "double_over_full"}  # not measured: left out
+    assert v["full_ocp_over_baseline"] == {"value": 1.03, "target": TARGETS["full_ocp_over_baseline"], "met": False}
+    assert v["double_over_full"]["met"]  # at the bound

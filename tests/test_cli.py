@@ -238,3 +238,23 @@ def test_view_is_a_subcommand_and_refuses_a_missing_motion(tmp_path, capsys):
     code, out, err = run(capsys, "view", tmp_path / "missing.npz", "--html", page)
     assert code == 2 and len(err.strip().splitlines()) == 1 and "missing.npz" in err
     assert not page.exists()
+
+
+def test_bench_check_exits_nonzero_on_a_missed_target(tmp_path, capsys, monkeypatch):
+    import ocp_dance.bench as bench
+
+    def fake(ratios):
+        def run_bench(path, excerpt_s=9.0, skip_baseline=False, progress=None):
+            return {"targets": bench.target_verdicts(ratios)}
+        return run_bench
+
+    monkeypatch.setattr(bench, "format_bench", lambda rep: [f"{n} {t['met']}" for n, t in rep["targets"].items()])
+    (tmp_path / "p.toml").write_text("")
+    monkeypatch.setattr(bench, "run_bench", fake({"full_ocp_over_baseline": 1.03, "double_over_full": 2.0}))
+    code, stdout, err = run(capsys, "bench", tmp_path / "p.toml", "--check")
+    assert code == 1 and "full_ocp_over_baseline" in err and "double_over_full" not in err
+    code, _, _ = run(capsys, "bench", tmp_path / "p.toml")  # without --check: the figures only
+    assert code == 0
+    monkeypatch.setattr(bench, "run_bench", fake({"full_ocp_over_baseline": 0.1, "double_over_full": 2.0}))
+    code, _, _ = run(capsys, "bench", tmp_path / "p.toml", "--check")
+    assert code == 0
