@@ -243,3 +243,35 @@ def test_pyramid_decoding_is_mujocos_contact_force(name):
             assert np.array_equal(F[r, :3], ref[:3]), (k, c, F[r, :3], ref[:3])
             checked += 1
     assert checked > 600 * 4
+
+
+def test_support_intervals_measure_slip_from_the_first_loaded_step():
+    # 10 steps on reference samples 0..9; the left foot planned in contact on samples 0-3 and
+    # 6-9 (a landing at 6), the right on 2-9
+    from ocp_dance.sim.run import _support_intervals
+
+    n = 10
+    C = np.zeros((n, 2), bool)
+    C[0:4, 0] = C[6:10, 0] = True
+    C[2:10, 1] = True
+    KN, T_s, t_ref = np.arange(n), 0.1 * np.arange(n), 0.1 * np.arange(n)
+    POSE = np.full((n, 2, 3), np.nan)
+    POSE[C] = 0.0
+    POSE[6:10, 0] = [[1.0, 2.0, 0.0], [1.0, 2.0, 0.0], [1.003, 2.004, 0.01], [1.0, 2.001, -0.02]]  # loaded from 7
+    POSE[2:10, 1] = [[0.0, -0.2, 3.1]] * 3 + [[0.0, -0.2, -3.13]] + [[0.0, -0.2, 3.1]] * 4  # a spin across +-pi
+    FSZ = np.zeros((n, 2))
+    FSZ[0:4, 0] = FSZ[7:10, 0] = 100.0
+    FSZ[2:10, 1] = 100.0
+    plan_sole = np.zeros((n, 2, 3))
+    plan_sole[:, 0, :2] = [1.0, 1.99]
+    contacts, landings, slip, spin = _support_intervals(C, KN, T_s, t_ref, POSE, FSZ, 50.0, plan_sole)
+    assert [(c["foot"], c["t0_s"], c["t1_s"], c["landing"]) for c in contacts] == [
+        ("left", 0.0, 0.30000000000000004, False), ("right", 0.2, 0.9, True), ("left", 0.6000000000000001, 0.9, True)]
+    left2 = contacts[2]
+    assert left2["loaded_t_s"] == pytest.approx(0.7)  # touch-down after the planned contact start
+    assert left2["slip_m"] == pytest.approx(0.005) and left2["spin_rad"] == pytest.approx(0.02)  # from step 7's pose
+    assert contacts[1]["spin_rad"] == pytest.approx(2 * np.pi - 6.23)  # wrapped, not 6.23
+    assert landings == [  # in the order they touch down
+        {"foot": "right", "t_s": pytest.approx(0.2), "touchdown_t_s": pytest.approx(0.2), "err_m": pytest.approx(0.2)},
+        {"foot": "left", "t_s": pytest.approx(0.6), "touchdown_t_s": pytest.approx(0.7), "err_m": pytest.approx(0.01)}]
+    assert slip == pytest.approx(0.005) and spin == pytest.approx(2 * np.pi - 6.23)

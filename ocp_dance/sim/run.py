@@ -124,6 +124,10 @@ def _box_bottom_pose(xmat: np.ndarray, xpos: np.ndarray, half_height: float) -> 
     return np.array([p[0], p[1], np.arctan2(xmat[3], xmat[0])])
 
 
+#: a step's ZMP moment before any floor contact is read (never written to)
+_ZERO2 = np.zeros(2)
+_ZERO2.flags.writeable = False
+
 #: a condim-3 contact's 4 pyramid edges (its rows of ``efc_force`` from ``efc_address``)
 _PYRAMID_EDGES = np.arange(4)
 
@@ -351,13 +355,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     sole_set = sim.sole_side  # the soles' point contacts: geom id -> side
     n = len(T_s) - 1
     fall_t, reason = None, ""
-    slip, spin = 0.0, 0.0
-    start = [None, None]
-    landings = []
-    zerr, terr, sat = [], [], 0
-    sat_j = np.zeros(len(sim.joint_names))
-    contacts = []
-    cur = [None, None]  # the open contact-interval record per foot
+    zerr = []
     P = robot.sim
     fall_height = P.fall_height if fall_height is None else float(fall_height)
     load = P.load_fraction * float(np.sum(m.body_mass)) * 9.81
@@ -367,12 +365,22 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         side_of[g] = i
     every = max(1, int(round(series_dt / dt)))
     ser = {"t": [], "zmp": [], "zmp_ref": [], "base": [], "sole": [], "sole_force": [], "waist_offset": []}
-    terr = np.empty((n + 1, len(sim.joint_names)))
+    # per step, what only the report needs (read after the loop, the same arithmetic): the
+    # joints, the actuator forces, the soles' planar poses where the plan has them in contact
+    # and their normal forces
+    QP = np.empty((n + 1, m.nq))
+    AF = np.empty((n + 1, m.nu))
+    POSE = np.full((n + 1, 2, 3), np.nan)
+    FSZ = np.zeros((n + 1, 2))
     n_done = 0
     floor = sim.floor_geom
     pyramid = int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_PYRAMIDAL)
     sole_g = [int(g) for g in sim.sole_geoms]
     sole_h = [float(m.geom_size[g][2]) for g in sole_g]
+    # views of the soles' placements in MjData's fixed buffers (read after every step)
+    sole_xmat = [d.geom_xmat[g] for g in sole_g]
+    sole_xpos = [d.geom_xpos[g] for g in sole_g]
+    f_sole = np.zeros((2, 3))  # the soles' contact forces of a step (world axes)
     effort_sat = 0.999 * sim.effort
     zref_all = motion.zmp_ref
     zref_ok = (np.all(np.isfinite(np.asarray(zref_all, float)), axis=1) if zref_all is not None
@@ -381,7 +389,6 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     for s in range(n + 1):
         t = float(T_s[s])
         kn = int(KN[s])  # nearest reference sample
-        ref = REF[s]
         d.ctrl[:] = CTRL[s]
         if shift_maps is not None:  # e_waist is in the floor's axes, the maps in the plan's
             d.ctrl[:] += shift_maps[kn] @ (R_anchor.T @ e_waist)
@@ -399,14 +406,12 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
                     f_push += f
             d.xfrc_applied[root, :3] = f_push
         mujoco.mj_step(m, d)
-        np.abs(d.qpos[sim.qpos_adr] - ref, out=terr[s])
+        QP[s] = d.qpos
+        AF[s] = d.actuator_force
         n_done = s + 1
-        at_limit = np.abs(d.actuator_force) >= effort_sat
-        if at_limit.any():
-            sat_j += at_limit
-            sat += 1
         # contacts: anything but a sole on the floor is a fall; the soles' centre of pressure
-        fz, mom, f_sole = 0.0, np.zeros(2), np.zeros((2, 3))
+        fz, mom = 0.0, _ZERO2
+        f_sole[:] = 0.0
         if d.ncon:
             cons = d.contact
             g1, g2 = cons.geom1, cons.geom2
@@ -434,12 +439,11 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
                     mine = sides == i
                     if mine.any():
                         f_sole[i] = np.add.accumulate(fw[mine], axis=0)[-1]
-        if fall_t is None and d.qpos[2] < fall_height * Q[kn][2]:
+        if fall_t is None and d.qpos[2] < fall_height * Q[kn, 2]:
             fall_t, reason = t + dt, f"base at {d.qpos[2]:.3f} m, below {fall_height:g} of the planned {Q[kn][2]:.3f} m"
         zref = zref_all[kn] if zref_all is not None else np.full(2, np.nan)
         # the soles' planar poses where the plan has them in contact (the anchor, slip and spin)
-        poses = [_box_bottom_pose(d.geom_xmat[sole_g[i]], d.geom_xpos[sole_g[i]], sole_h[i]) if C[kn, i] else None
-                 for i in range(2)]
+        poses = [_box_bottom_pose(sole_xmat[i], sole_xpos[i], sole_h[i]) if C[kn, i] else None for i in range(2)]
         if shift_maps is not None:
             anchor = _anchor(anchor, [(poses[i], plan_sole[kn, i], f_sole[i, 2])
                                       for i in range(2) if C[kn, i] and f_sole[i, 2] > load])
@@ -463,38 +467,18 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
             ser["sole"].append([_sole_pose(d, sim, 0), _sole_pose(d, sim, 1)])
             ser["sole_force"].append(f_sole.copy())
             ser["waist_offset"].append(e_waist.copy())
-        # slip and spin per contact interval, from the sole's pose when it first carries load
-        # (touch-down, which may come after the planned contact start); the landing error there
-        for i in range(2):
-            if not C[kn, i]:
-                start[i], cur[i] = None, None
-                continue
-            if cur[i] is None:  # a planned contact interval begins
-                cur[i] = {"foot": ("left", "right")[i], "t0_s": float(t_ref[kn]), "loaded_t_s": None,
-                          "t1_s": float(t), "slip_m": 0.0, "spin_rad": 0.0,
-                          "landing": bool(kn > 0 and not C[kn - 1, i])}
-                contacts.append(cur[i])
-            cur[i]["t1_s"] = float(t)
-            pose = poses[i]
-            if start[i] is None:
-                if f_sole[i, 2] < load:
-                    continue
-                start[i] = pose
-                cur[i]["loaded_t_s"] = float(t)
-                if cur[i]["landing"]:
-                    err = float(np.linalg.norm(pose[:2] - plan_sole[kn, i, :2]))
-                    landings.append({"foot": ("left", "right")[i], "t_s": cur[i]["t0_s"], "touchdown_t_s": float(t),
-                                     "err_m": err})
-                continue
-            e = pose[:2] - start[i][:2]
-            sl = math.sqrt(e.dot(e))
-            sp = abs(float(wrap_angle(pose[2] - start[i][2])))
-            slip, spin = max(slip, sl), max(spin, sp)
-            cur[i]["slip_m"], cur[i]["spin_rad"] = max(cur[i]["slip_m"], sl), max(cur[i]["spin_rad"], sp)
+        for i in (0, 1):
+            if poses[i] is not None:
+                POSE[s, i] = poses[i]
+        FSZ[s] = f_sole[:, 2]
         if fall_t is not None:
             break
     wall = time.perf_counter() - wall
-    T = terr[:n_done] if n_done else np.zeros((1, 1))
+    T = np.abs(QP[:n_done][:, sim.qpos_adr] - REF[:n_done]) if n_done else np.zeros((1, 1))
+    at_limit = np.abs(AF[:n_done]) >= effort_sat
+    sat, sat_j = int(at_limit.any(axis=1).sum()), at_limit.sum(axis=0)
+    contacts, landings, slip, spin = _support_intervals(C, KN[:n_done], T_s[:n_done], t_ref, POSE[:n_done],
+                                                        FSZ[:n_done], load, plan_sole)
     dur = (fall_t if fall_t is not None else t_ref[-1]) - t_ref[0]
     return SimReport(
         completed=fall_t is None, fall_t_s=fall_t, fall_reason=reason, duration_s=float(t_ref[-1] - t_ref[0]),
@@ -507,6 +491,48 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
         saturated_joints={n: float(c / max(n_done, 1)) for n, c in zip(sim.joint_names, sat_j) if c > 0},
         contact=(sim.contact or robot.contact).as_dict(),
         series={k: np.asarray(v, float) for k, v in ser.items()})
+
+
+def _support_intervals(C, KN, T_s, t_ref, POSE, FSZ, load: float, plan_sole):
+    """Per foot and planned contact interval (the steps s whose nearest reference sample KN[s]
+    has the foot in contact, ``C``), the sole's horizontal slip and spin (yaw change) from its
+    pose when it first carries ``load`` [N] (touch-down, which may come after the planned contact
+    start; a foot descending in the air is not slipping), and at every landing the touch-down
+    error against the plan's sole (``plan_sole``). ``POSE`` (n, 2, 3): the soles' planar poses
+    at the steps, ``FSZ`` (n, 2): their normal forces [N].
+
+    Returns (contacts, landings, slip max [m], spin max [rad]), the contacts in the order they
+    begin (left first at the same step), the landings in the order they touch down."""
+    contacts, landings = [], []
+    slip, spin = 0.0, 0.0
+    on = C[KN]  # (n, 2)
+    for i in (0, 1):
+        foot = ("left", "right")[i]
+        edges = np.flatnonzero(np.diff(np.concatenate([[False], on[:, i], [False]]).astype(np.int8)))
+        for s0, s1 in zip(edges[0::2], edges[1::2]):  # the steps [s0, s1) of one interval
+            kn0 = int(KN[s0])
+            rec = {"foot": foot, "t0_s": float(t_ref[kn0]), "loaded_t_s": None, "t1_s": float(T_s[s1 - 1]),
+                   "slip_m": 0.0, "spin_rad": 0.0, "landing": bool(kn0 > 0 and not C[kn0 - 1, i])}
+            contacts.append((s0, i, rec))
+            loaded = np.flatnonzero(FSZ[s0:s1, i] >= load)
+            if not len(loaded):
+                continue
+            sl_ = s0 + int(loaded[0])
+            start = POSE[sl_, i]
+            rec["loaded_t_s"] = float(T_s[sl_])
+            if rec["landing"]:
+                err = float(np.linalg.norm(start[:2] - plan_sole[int(KN[sl_]), i, :2]))
+                landings.append((sl_, i, {"foot": foot, "t_s": rec["t0_s"], "touchdown_t_s": float(T_s[sl_]),
+                                          "err_m": err}))
+            later = POSE[sl_ + 1:s1, i]
+            if len(later):
+                e = later[:, :2] - start[:2]
+                rec["slip_m"] = float(np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1]).max())
+                rec["spin_rad"] = float(np.abs(wrap_angle(later[:, 2] - start[2])).max())
+                slip, spin = max(slip, rec["slip_m"]), max(spin, rec["spin_rad"])
+    contacts = [r for _, _, r in sorted(contacts, key=lambda x: (x[0], x[1]))]
+    landings = [r for _, _, r in sorted(landings, key=lambda x: (x[0], x[1]))]
+    return contacts, landings, slip, spin
 
 
 #: reports of :func:`simulate_once`, by (robot, the Motion's content, stabilizer); a few only
