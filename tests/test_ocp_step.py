@@ -278,12 +278,22 @@ def test_plan_seams_need_a_step_of_each_foot(talos):
 
 
 def test_windows_solved_apart_join_c2_through_their_seams(talos):
+    # the default pool, whose workers fork from here and inherit the dance, then an executor
+    # whose workers inherit nothing (as a distributed engine's on another machine), handed
+    # self-contained jobs (windows.window_job): the same windows, seams and motion
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
     seq = alternating_steps(talos, 6)
     r = solve_dance(talos, seq, window_s=4.0, overlap_s=2.0, workers=2)
     kinds = [w["kind"] for w in r.stats["windows"]]
     assert r.stats["workers"] == 2 and kinds.count("seam") == kinds.count("window") - 1 >= 1
     assert r.success, r.summary()
     _joins_are_c2_and_the_motion_passes(r, seq, talos)
+    with ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as ex:
+        r2 = solve_dance(talos, seq, window_s=4.0, overlap_s=2.0, workers=2, executor=ex)
+    assert r2.success and [w["kind"] for w in r2.stats["windows"]] == kinds
+    assert np.array_equal(r2.t, r.t) and np.array_equal(r2.q, r.q) and np.array_equal(r2.forces, r.forces)
 
 
 def test_windows_join_c2_and_meet_every_constraint(talos):

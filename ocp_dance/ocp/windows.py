@@ -28,7 +28,7 @@ from .problem import InitialState, make_problem
 from .solve import SolveResult, solve
 from .transcription import transcribe
 
-__all__ = ["default_workers", "guess_from_motion", "plan_seams", "plan_windows", "solve_dance"]
+__all__ = ["default_workers", "guess_from_motion", "plan_seams", "plan_windows", "solve_dance", "window_job"]
 
 
 def _double_support_times(tasks: TaskSequence) -> list[float]:
@@ -126,11 +126,11 @@ def plan_seams(tasks: TaskSequence, plan: list[tuple[float, float, float]],
 _CTX: dict = {}
 
 
-def _window(spec: dict) -> SolveResult:
-    """Solve one window or seam of the dance in ``_CTX``. ``spec``: ``window`` (a, b) [s],
-    ``initial`` / ``final`` (InitialState or None), ``rest_end``, ``warm`` [(SolveResult, t_lo,
-    t_hi)] to start from on their knots, ``label`` for the progress lines."""
-    c = _CTX
+def _window(spec: dict, ctx: dict | None = None) -> SolveResult:
+    """Solve one window or seam of the dance in ``ctx`` (default ``_CTX``). ``spec``: ``window``
+    (a, b) [s], ``initial`` / ``final`` (InitialState or None), ``rest_end``, ``warm``
+    [(SolveResult, t_lo, t_hi)] to start from on their knots."""
+    c = _CTX if ctx is None else ctx
     p = make_problem(c["robot"], c["tasks"], window=spec["window"], dt_ocp=c["dt_ocp"], upper=c["upper"],
                      initial=spec.get("initial"), final=spec.get("final"), rest_start=spec.get("rest_start", True),
                      rest_end=spec.get("rest_end", False), driven=c["driven"], **c["problem_kw"])
@@ -148,6 +148,26 @@ def _window_apart(spec: dict) -> SolveResult:
 
     os.environ["OCP_DANCE_THREADS"] = str(_CTX["threads"])
     r = _window(spec)
+    return dataclasses.replace(r, nlp=None, problem=None)
+
+
+#: the parts of ``_CTX`` a window needs, all picklable (a process that did not fork from the
+#: one that set them receives them with each job)
+_JOB_KEYS = ("robot", "tasks", "upper", "dt_ocp", "driven", "codegen", "guess", "problem_kw", "threads")
+
+
+def window_job(job) -> SolveResult:
+    """One window or seam of a dance, solved in any process: ``job`` is ``(context, spec)`` as
+    :func:`solve_dance` hands them to its ``executor`` (the robot, the tasks, the arms' motion,
+    the options and the window's spec, all picklable: nothing is inherited, so a spawned
+    process or another machine's worker can solve it; the compiled derivatives come from the
+    disk cache there, or are compiled once). No progress lines; the result without its
+    transcription."""
+    import os
+
+    ctx, spec = job
+    os.environ["OCP_DANCE_THREADS"] = str(ctx["threads"])
+    r = _window(spec, {**ctx, "say": None})
     return dataclasses.replace(r, nlp=None, problem=None)
 
 
@@ -180,7 +200,7 @@ def default_workers() -> int:
 
 def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, window_s: float = 20.0,
                 overlap_s: float = 1.5, progress=None, codegen: bool = False, guess=None,
-                workers: int | None = None, **problem_kw) -> SolveResult:
+                workers: int | None = None, executor=None, **problem_kw) -> SolveResult:
     """Solve the whole dance window by window (:func:`plan_windows`) and assemble the result.
 
     With one worker the windows form a chain: window i+1 starts at window i's junction from
@@ -198,6 +218,11 @@ def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, wi
             window from (:func:`guess_from_motion`) instead of the IK nominal; the overlap with
             the previous window still starts from that window's solution.
         workers: processes (default :func:`default_workers`; at most one per window).
+        executor: with more than one worker, what solves the windows and seams: anything with
+            ``concurrent.futures``' ``map(fn, iterable)`` (a spawn pool, a distributed engine's
+            pool), given :func:`window_job` and self-contained ``(context, spec)`` jobs; default
+            a pool of ``workers`` processes forked from this one (they inherit the compiled
+            functions).
         **problem_kw: passed to ``make_problem`` (weights, margins, landing, solver_options...).
 
     Returns:
@@ -218,7 +243,7 @@ def solve_dance(robot, tasks: TaskSequence, upper=None, dt_ocp: float = 0.04, wi
     t_all = time.perf_counter()
     if n_work <= 1:
         return _chain(full, plan, stats, t_all)
-    return _apart(full, plan, overlap_s, n_work, stats, t_all)
+    return _apart(full, plan, overlap_s, n_work, stats, t_all, executor)
 
 
 def _window_stats(r: SolveResult, a: float, b: float, kind: str, **extra) -> dict:
@@ -252,8 +277,9 @@ def _chain(full, plan, stats, t_all) -> SolveResult:
     return _assemble(full, parts, stats, time.perf_counter() - t_all)
 
 
-def _apart(full, plan, overlap_s, n_work, stats, t_all) -> SolveResult:
-    """The windows at once on ``n_work`` processes, then the seams between them at once."""
+def _apart(full, plan, overlap_s, n_work, stats, t_all, executor=None) -> SolveResult:
+    """The windows at once on ``n_work`` processes (or ``executor``), then the seams between them
+    at once."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
@@ -279,8 +305,16 @@ def _apart(full, plan, overlap_s, n_work, stats, t_all) -> SolveResult:
     _CTX["threads"] = max(1, threads() // n_work)
     specs = [{"window": (a, b), "initial": None, "rest_start": i == 0, "rest_end": i == n - 1}
              for i, (a, b) in enumerate(spans)]
-    with ProcessPoolExecutor(max_workers=n_work, mp_context=mp.get_context("fork")) as ex:
-        wins = list(ex.map(_window_apart, specs))
+    pool = ProcessPoolExecutor(max_workers=n_work, mp_context=mp.get_context("fork")) if executor is None else None
+    ctx = {k: _CTX[k] for k in _JOB_KEYS}
+
+    def run(ss):
+        if pool is not None:  # forked: the workers inherit _CTX and the compiled functions
+            return list(pool.map(_window_apart, ss))
+        return list(executor.map(window_job, [(ctx, s_) for s_ in ss]))
+
+    try:
+        wins = run(specs)
         for i, ((a, b), r) in enumerate(zip(spans, wins)):
             stats["windows"].append(_window_stats(r, a, b, "window"))
             say(f"window {i + 1}/{n} [{a:.2f}, {b:.2f}] s: {r.summary()}")
@@ -294,7 +328,10 @@ def _apart(full, plan, overlap_s, n_work, stats, t_all) -> SolveResult:
             sspecs.append({"window": (c1, c2), "initial": _state_at(wa, _knot(wa, c1), v_idx, full.robot.nv),
                            "final": _state_at(wb, _knot(wb, c2), v_idx, full.robot.nv), "rest_end": False,
                            "warm": [(wa, c1 - 1e-9, j - 1e-9), (wb, j - 1e-9, c2 + 1e-9)]})
-        sres = list(ex.map(_window_apart, sspecs))
+        sres = run(sspecs)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     for i, ((_s, c1, c2), r) in enumerate(zip(seams, sres)):
         stats["windows"].append(_window_stats(r, c1, c2, "seam"))
         say(f"seam {i + 1}/{len(seams)} [{c1:.2f}, {c2:.2f}] s: {r.summary()}")
