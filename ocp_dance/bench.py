@@ -175,30 +175,36 @@ def kkt_probe(nx: int, nu: int, n_eq: int, n_ineq: int, n_stages: int = 60, dens
     its = max(int(st["iter_count"]), 1)
     out["fatrop_iterations"] = its
     out["fatrop_sd_per_stage_iteration_s"] = float(st["fatrop"]["compute_sd_time"]) / its / n_stages
+    from .ocp.solve import IPOPT_DEFAULTS
+
+    # IPOPT as the OCP runs it (MUMPS and its settings), for the same iterations
     ip = ca.nlpsol("probe_ipopt", "ipopt", nlp, {"print_time": False, "ipopt": {
-        "linear_solver": "mumps", "max_iter": max_iter, "print_level": 0, "tol": 1e-8, "mu_strategy": "monotone",
-        "mumps_permuting_scaling": 0, "mumps_scaling": 0, "mumps_pivot_order": 6}})
+        **IPOPT_DEFAULTS, "max_iter": max_iter, "print_level": 0, "tol": 1e-8}})
     t0 = time.perf_counter()
     ip(**args)
     wall = time.perf_counter() - t0
     st = ip.stats()
     its = max(int(st["iter_count"]), 1)
-    evals = sum(float(v) for k, v in st.items() if k.startswith("t_wall_nlp"))
     out["ipopt_iterations"] = its
-    out["ipopt_sd_per_stage_iteration_s"] = max(wall - evals, 0.0) / its / n_stages
+    out["ipopt_sd_per_stage_iteration_s"] = max(wall - _wall_of(st, "t_wall_nlp"), 0.0) / its / n_stages
     out["fatrop_over_ipopt"] = out["fatrop_sd_per_stage_iteration_s"] / max(out["ipopt_sd_per_stage_iteration_s"], 1e-12)
     return out
+
+
+def _wall_of(stats: dict, prefix: str) -> float:
+    """[s] the sum of a casadi solver's ``t_wall_*`` stats whose names start with ``prefix``
+    (``"t_wall_nlp"``: its function evaluations)."""
+    return sum(float(v) for k, v in stats.items() if k.startswith(prefix))
 
 
 def _blasfeo_kernels() -> str:
     """Which blasfeo target casadi's FATROP links: "optimised" when the library has the wide
     AVX kernels (``kernel_dgemm_nt_8x4`` or wider), else "generic" (4x4 C kernels)."""
     import ctypes
-    from pathlib import Path as _P
 
     import casadi
 
-    lib = next(iter(sorted(_P(casadi.__file__).parent.glob("libblasfeo.so*"))), None)
+    lib = next(iter(sorted(Path(casadi.__file__).parent.glob("libblasfeo.so*"))), None)
     if lib is None:
         return "unknown"
     try:
@@ -217,8 +223,9 @@ def _stage_dims(nlp) -> dict:
     K = nlp.problem.n_knots
     nv = len(nlp.tv_free)
     nz = len(nlp.lbx) // K
-    nx = 3 * nv + 6  # dq, v, a, stance poses
-    nu = (nz - nx - 6) + nv + 6  # corner-ray weights, every free direction's acceleration increment, stance jumps
+    size = {name: rows for name, (_sl, (rows, _k)) in nlp.x_blocks.items()}
+    nx = size["dq"] + size["v"] + size["a"] + size["s"]  # the state: dq, v, a, stance poses
+    nu = size["f"] + nv + size["s"]  # corner-ray weights, every free direction's acceleration increment, stance jumps
     eq = nlp.lbg == nlp.ubg
     gap = sum(sl.stop - sl.start for name, sl in nlp.g_groups.items() if name in ("integration", "stance_hold"))
     n_eq = max(int(round((int(eq.sum()) - gap) / K)), 0)
@@ -282,8 +289,8 @@ def run_bench(problem_path: str | Path, excerpt_s: float = 9.0, skip_baseline: b
     r = solve(p, codegen=opts.codegen)
     rep["excerpt"] = _ocp_figures(r, time.perf_counter() - t0, p.n_knots, 1)
     tw = r.stats.get("t_wall", {})
-    evals = sum(float(v) for k, v in tw.items() if k.startswith("t_wall_nlp"))
-    callback = sum(float(v) for k, v in tw.items() if k.startswith("t_wall_callback"))  # the best-iterate record
+    evals = _wall_of(tw, "t_wall_nlp")
+    callback = _wall_of(tw, "t_wall_callback")  # the best-iterate record
     rep["excerpt"]["solver_per_knot_iteration_s"] = (max(float(r.solve_time) - evals - callback, 0.0)
                                                     / max(r.iterations, 1) / p.n_knots)
     rep["excerpt"]["evaluations_per_knot_iteration_s"] = evals / max(r.iterations, 1) / p.n_knots

@@ -140,15 +140,21 @@ def _window(spec: dict, ctx: dict | None = None) -> SolveResult:
     return solve(nlp, x0=x0, progress=c["say"])
 
 
-def _window_apart(spec: dict) -> SolveResult:
-    """:func:`_window` in a worker process: the result without its transcription (CasADi
-    graphs do not cross processes; the arrays do). The per-knot evaluations of each process
-    get its share of the CPUs."""
+def _window_stripped(spec: dict, ctx: dict) -> SolveResult:
+    """:func:`_window` in a worker process: the per-knot evaluations on the process's share of
+    the CPUs (``ctx["threads"]``), the result without its transcription (CasADi graphs do not
+    cross processes; the arrays do)."""
     import os
 
-    os.environ["OCP_DANCE_THREADS"] = str(_CTX["threads"])
-    r = _window(spec)
+    os.environ["OCP_DANCE_THREADS"] = str(ctx["threads"])
+    r = _window(spec, ctx)
     return dataclasses.replace(r, nlp=None, problem=None)
+
+
+def _window_apart(spec: dict) -> SolveResult:
+    """One window or seam in a process forked from the one that set ``_CTX`` (inherited, the
+    compiled functions with it)."""
+    return _window_stripped(spec, _CTX)
 
 
 #: the parts of ``_CTX`` a window needs, all picklable (a process that did not fork from the
@@ -163,12 +169,8 @@ def window_job(job) -> SolveResult:
     process or another machine's worker can solve it; the compiled derivatives come from the
     disk cache there, or are compiled once). No progress lines; the result without its
     transcription."""
-    import os
-
     ctx, spec = job
-    os.environ["OCP_DANCE_THREADS"] = str(ctx["threads"])
-    r = _window(spec, {**ctx, "say": None})
-    return dataclasses.replace(r, nlp=None, problem=None)
+    return _window_stripped(spec, {**ctx, "say": None})
 
 
 def _state_at(r: SolveResult, k: int, v_idx: np.ndarray, nv: int) -> InitialState:

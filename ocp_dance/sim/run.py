@@ -111,12 +111,6 @@ class SimReport:
         return d
 
 
-def _sole_pose(d, sim: SimModel, i: int) -> np.ndarray:
-    """(x, y, yaw) of sole box i's bottom-face centre."""
-    g = sim.sole_geoms[i]
-    return _box_bottom_pose(d.geom_xmat[g], d.geom_xpos[g], float(sim.model.geom_size[g][2]))
-
-
 def _box_bottom_pose(xmat: np.ndarray, xpos: np.ndarray, half_height: float) -> np.ndarray:
     """(x, y, yaw) of the bottom-face centre of a box geom of MuJoCo orientation ``xmat`` (9,),
     row-major), centre ``xpos`` (3,) and half height ``half_height`` [m]."""
@@ -464,7 +458,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
             ser["zmp"].append(mom / fz if fz > 1e-6 else np.full(2, np.nan))
             ser["zmp_ref"].append(np.asarray(zref, float))
             ser["base"].append(d.qpos[0:3].copy())
-            ser["sole"].append([_sole_pose(d, sim, 0), _sole_pose(d, sim, 1)])
+            ser["sole"].append([_box_bottom_pose(sole_xmat[i], sole_xpos[i], sole_h[i]) for i in (0, 1)])
             ser["sole_force"].append(f_sole.copy())
             ser["waist_offset"].append(e_waist.copy())
         for i in (0, 1):
