@@ -249,13 +249,12 @@ class FaultChecker:
         colliding = []
         pair_names = sc.pairs()
         for k in ks:
-            d = sc.distances(Q[k])
-            j = int(np.argmin(d)) if d.size else -1
-            if j >= 0 and d[j] <= self.opts.collision_margin:
+            d, j = sc.at(Q[k]).min()
+            if j >= 0 and d <= self.opts.collision_margin:
                 cp = sc.geom.collisionPairs[j]
                 ja = sc.geom.geometryObjects[cp.first].parentJoint
                 jb = sc.geom.geometryObjects[cp.second].parentJoint
-                colliding.append((k, float(d[j]), pair_names[j], self._leg(ja), self._leg(jb)))
+                colliding.append((k, d, pair_names[j], self._leg(ja), self._leg(jb)))
         # group consecutive samples of the same pair into one fault
         prev = None
         for k, d, pair, la, lb in colliding:

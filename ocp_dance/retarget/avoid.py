@@ -208,7 +208,7 @@ def avoid_arm_collisions(robot: Robot, t: np.ndarray, upper_q: np.ndarray, margi
                           for cp, (a, _) in zip(geom.collisionPairs, on)])
         need = np.where(np.isin(other, list(legs)), margin if leg_margin is None else leg_margin, margin)
         iq = model.joints[jid].idx_q
-        sides[side] = dict(joint=j, col=robot.upper_body_joints.index(j), mask=mask, need=need[mask],
+        sides[side] = dict(joint=j, col=robot.upper_body_joints.index(j), pairs=np.flatnonzero(mask), need=need[mask],
                            dir=robot.upper_body_map[j].sign * ABDUCTION[side],
                            lo=float(robot.q_lower[iq - 7]), hi=float(robot.q_upper[iq - 7]),
                            vmax=vmax_fraction * float(robot.v_max[model.joints[jid].idx_v - 6]))
@@ -223,11 +223,10 @@ def avoid_arm_collisions(robot: Robot, t: np.ndarray, upper_q: np.ndarray, margi
             if body_q is not None:
                 q = np.array(body_q[k], float)
             q[robot.upper_body_q] = uq[k]
-            d = sc.distances(q)
+            near = sc.at(q)
             for s, info in sides.items():
-                if info["mask"].any():
-                    dm = d[info["mask"]]
-                    dmin[s][k], slack[s][k] = dm.min(), (dm - info["need"]).min()
+                if len(info["pairs"]):
+                    dmin[s][k], slack[s][k] = near.min(info["pairs"])[0], near.min(info["pairs"], info["need"])[0]
 
     def colliding(s: str) -> np.ndarray:
         return checked[slack[s][checked] < 0]

@@ -22,6 +22,7 @@ depth for meshes is only a lower bound of the overlap; its sign is what matters)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -132,6 +133,15 @@ class SelfCollision:
         self._set_pairs(geom, keep)
         self._gdata = geom.createData()
         self.counts = PairCounts(total, srdf_removed, adjacent_removed, len(self.standing_touching), len(keep))
+        # per geometry, a sphere enclosing it (coal's local AABB: centre in the geometry's frame,
+        # the radius of the box's circumscribed sphere), and the pairs' geometry indices
+        centres, radii = [], []
+        for go in geom.geometryObjects:
+            go.geometry.computeLocalAABB()
+            centres.append(np.array(go.geometry.aabb_center, float))
+            radii.append(float(go.geometry.aabb_radius))
+        self._centre, self._radius = centres, np.asarray(radii)
+        self._pair_ab = np.array([(cp.first, cp.second) for cp in geom.collisionPairs], int).reshape(-1, 2)
 
     # ---------------------------------------------------------------------------------------
     @staticmethod
@@ -156,17 +166,29 @@ class SelfCollision:
         pin.computeDistances(self.robot.model, self._data, self.geom, self._gdata, q)
         return np.array([r.min_distance for r in self._gdata.distanceResults], float)
 
+    def at(self, q: np.ndarray) -> "Nearest":
+        """The robot at configuration ``q`` (nq,), for smallest-distance queries (:class:`Nearest`)
+        that compute only the pairs' distances that can decide them. Valid until the next call
+        of :meth:`at`, :meth:`distances` or :meth:`min_distance` on this checker."""
+        q = np.asarray(q, float)
+        if q.shape != (self.robot.model.nq,):
+            raise ValueError(f"q must have shape ({self.robot.model.nq},), got {q.shape}")
+        pin.updateGeometryPlacements(self.robot.model, self._data, self.geom, self._gdata, q)
+        c = np.array([M.act(ci) for M, ci in zip(self._gdata.oMg, self._centre)]).reshape(-1, 3)
+        a, b = self._pair_ab[:, 0], self._pair_ab[:, 1]
+        lower = np.linalg.norm(c[a] - c[b], axis=1) - self._radius[a] - self._radius[b]
+        return Nearest(self, lower)
+
     def min_distance(self, q: np.ndarray) -> tuple[float, tuple[str, str]]:
         """Smallest signed distance [m] over the active pairs at ``q``, and that pair's names.
 
         Returns ``(inf, ("", ""))`` when no pair is active.
         """
-        d = self.distances(q)
-        if d.size == 0:
+        d, k = self.at(q).min()
+        if k < 0:
             return float("inf"), ("", "")
-        k = int(np.argmin(d))
         cp = self.geom.collisionPairs[k]
-        return float(d[k]), (self._name(cp.first), self._name(cp.second))
+        return d, (self._name(cp.first), self._name(cp.second))
 
     def __repr__(self) -> str:
         return f"SelfCollision({self.robot.name!r}, {self.counts})"
@@ -182,4 +204,44 @@ class SelfCollision:
         return "\n".join(lines)
 
 
-__all__ = ["PairCounts", "SelfCollision"]
+class Nearest:
+    """Smallest-distance queries on a robot placed by :meth:`SelfCollision.at`, by branch and bound:
+    a pair's distance is at least its spheres' (the distance of their centres minus both radii;
+    also when the geometries overlap, the overlap being smaller than the spheres'), so the pairs
+    are taken in increasing order of that bound and computed exactly (coal, on the placed
+    geometries) until the smallest value found is no larger than the next bound. The result is
+    :meth:`SelfCollision.distances`' minimum (coal's GJK keeps warm starts between calls, so
+    repeated computations of a pair agree to about 1e-6 m, not to the bit); each pair is
+    computed at most once per placement."""
+
+    __slots__ = ("_sc", "lower", "_exact")
+
+    def __init__(self, sc: SelfCollision, lower: np.ndarray):
+        self._sc, self.lower, self._exact = sc, lower, {}
+
+    def distance(self, k: int) -> float:
+        """The signed distance [m] of pair ``k``."""
+        d = self._exact.get(k)
+        if d is None:
+            d = self._exact[k] = float(pin.computeDistance(self._sc.geom, self._sc._gdata, int(k)).min_distance)
+        return d
+
+    def min(self, pairs: np.ndarray | None = None, clearance: np.ndarray | float = 0.0) -> tuple[float, int]:
+        """``(min over pairs of distance - clearance [m], its pair index)`` over the pair indices
+        ``pairs`` (default all active pairs; ``clearance`` scalar or one per pair in ``pairs``);
+        ``(inf, -1)`` without pairs."""
+        idx = np.arange(len(self.lower)) if pairs is None else np.asarray(pairs, int).reshape(-1)
+        if not len(idx):
+            return float("inf"), -1
+        bound = self.lower[idx] - clearance
+        best, arg = math.inf, -1
+        for j in np.argsort(bound, kind="stable"):
+            if bound[j] >= best:
+                break
+            v = self.distance(idx[j]) - (clearance if np.ndim(clearance) == 0 else clearance[j])
+            if v < best:
+                best, arg = float(v), int(idx[j])
+        return best, arg
+
+
+__all__ = ["Nearest", "PairCounts", "SelfCollision"]

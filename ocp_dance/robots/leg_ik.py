@@ -45,6 +45,70 @@ def _leg_idx(robot, side: str) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(robot.leg_q[i], int), np.asarray(robot.leg_v[i], int)
 
 
+class _Chain:
+    """One leg's kinematic chain as a Pinocchio model of its own: ``pin.buildReducedModel`` of the
+    robot's model keeping the joints that support the sole frame (the root, any joint between it
+    and the hip, the leg) and locking all others (the other leg, the upper body: they do not move
+    this sole), with one frame added at the sole centre (the sole frame's placement times the
+    sole offset, as :meth:`~ocp_dance.robots.registry.Robot.sole_placement`). Its placement and
+    LOCAL Jacobian are the full model's sole centre's, without the work on the joints that cannot
+    move it."""
+
+    __slots__ = ("model", "fid", "q_of", "leg_q", "leg_v", "euclid")
+
+    def __init__(self, robot, i: int):
+        full = robot.model
+        sole = full.frames[robot.sole_frame_ids[i]]
+        support = set(full.supports[sole.parentJoint])
+        lock = [j for j in range(1, full.njoints) if j not in support]
+        red = pin.buildReducedModel(full, lock, pin.neutral(full))
+        parent = red.frames[red.getFrameId(sole.name)]
+        offset = pin.SE3(np.eye(3), np.asarray(robot.sole_offsets[i], float))
+        self.fid = red.addFrame(pin.Frame(f"{sole.name}/centre", parent.parentJoint, red.getFrameId(sole.name),
+                                          parent.placement * offset, pin.FrameType.OP_FRAME))
+        self.model = red
+        q_of = []
+        for j in range(1, red.njoints):
+            fj = full.joints[full.getJointId(red.names[j])]
+            q_of += range(fj.idx_q, fj.idx_q + fj.nq)
+        leg_q, leg_v, euclid = [], [], True
+        for name in robot.leg_joints[SIDES[i]]:  # in the robot's leg order, like robot.leg_q
+            if not red.existJointName(name):
+                raise ValueError(f"{robot.name}: leg joint {name} does not move the {SIDES[i]} sole frame")
+            rj = red.joints[red.getJointId(name)]
+            leg_q += range(rj.idx_q, rj.idx_q + rj.nq)
+            leg_v += range(rj.idx_v, rj.idx_v + rj.nv)
+            euclid &= rj.nq == rj.nv and rj.shortname()[:11] in ("JointModelR", "JointModelP") \
+                and "UB" not in rj.shortname()
+        self.q_of = np.asarray(q_of, int)     # chain q <- full q indices
+        self.leg_q = np.asarray(leg_q, int)   # the leg's coordinates in the chain's q
+        lv = np.asarray(leg_v, int)           # the leg's velocity columns in the chain's v
+        contiguous = np.array_equal(lv, np.arange(lv[0], lv[0] + len(lv)))
+        self.leg_v = slice(int(lv[0]), int(lv[-1]) + 1) if contiguous else lv
+        # revolute / prismatic leg joints: integrating the leg's coordinates is adding to them
+        euclid = bool(euclid) and contiguous and np.array_equal(self.leg_q, lv + 1)
+        self.euclid = slice(int(self.leg_q[0]), int(self.leg_q[-1]) + 1) if euclid else None
+
+
+_CHAINS: dict = {}
+
+
+def _chains(robot) -> tuple[_Chain, _Chain]:
+    """The (left, right) :class:`_Chain` of ``robot``'s model, built once per model."""
+    model = robot.model
+    hit = _CHAINS.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    out = (_Chain(robot, 0), _Chain(robot, 1))
+    _CHAINS[id(model)] = (model, out)
+    return out
+
+
+def chain_data(robot) -> tuple[pin.Data, pin.Data]:
+    """Work data of both legs' chains for :func:`solve_legs` (``data``)."""
+    return tuple(c.model.createData() for c in _chains(robot))
+
+
 def _norm(x: np.ndarray) -> float:
     """``numpy.linalg.norm`` of a real vector (its very arithmetic, ``sqrt(x . x)``), without its
     checks and conversions: the leg IK calls it millions of times on a dance."""
@@ -60,24 +124,15 @@ except (ImportError, AttributeError):  # pragma: no cover - another numpy
     _solve6 = np.linalg.solve
 
 
-def _sole_error(model, data, fid: int, offset: pin.SE3, offset_inv_action: np.ndarray, target: pin.SE3,
-                q: np.ndarray, want_jac: bool, leg_v: np.ndarray):
-    """Error (6,), residuals (pos [m], rot [rad]) and optionally the (6, 6) error Jacobian;
-    ``offset_inv_action`` is ``offset.toActionMatrixInverse()``."""
-    if want_jac:
-        pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
-    else:
-        pin.forwardKinematics(model, data, q)
-    oMc = pin.updateFramePlacement(model, data, fid) * offset
-    dM = target.actInv(oMc)
+def _sole_error(ch: _Chain, data: pin.Data, target: pin.SE3, q: np.ndarray):
+    """The sole centre's error ``log6(target^-1 oMc)`` (6,), its position and orientation residuals
+    [m], [rad] (the norms of the translation of ``target^-1 oMc`` and of the error's angular part)
+    and the (6, 6) error Jacobian on the leg's joints, for the chain's configuration ``q``."""
+    pin.computeJointJacobians(ch.model, data, q)  # also runs the chain's forward kinematics
+    dM = target.actInv(pin.updateFramePlacement(ch.model, data, ch.fid))
+    Jf = pin.getFrameJacobian(ch.model, data, ch.fid, pin.LOCAL)
     e = pin.log6(dM).vector
-    pos = _norm(oMc.translation - target.translation)
-    rot = _norm(pin.log3(target.rotation.T @ oMc.rotation))
-    if not want_jac:
-        return e, pos, rot, None
-    Jf = pin.getFrameJacobian(model, data, fid, pin.LOCAL)            # (6, nv), sole frame
-    Jc = offset_inv_action @ Jf[:, leg_v]                              # sole-centre frame
-    return e, pos, rot, pin.Jlog6(dM) @ Jc
+    return e, _norm(dM.translation), _norm(e[3:]), pin.Jlog6(dM) @ Jf[:, ch.leg_v]
 
 
 _LIMITS: dict = {}
@@ -110,7 +165,7 @@ def solve_legs(
     tol: float = 1e-9,
     max_iter: int = 50,
     knee_margin: float | None = None,
-    data: pin.Data | None = None,
+    data: tuple[pin.Data, pin.Data] | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Solve the 12 leg joints so that both sole centres reach their world placements.
 
@@ -127,7 +182,7 @@ def solve_legs(
         max_iter: maximum number of Newton iterations per leg (accepted or rejected steps).
         knee_margin: [rad] required knee flexion from the extended knee (default
             ``robot.execution.theta_s``); reported, not enforced.
-        data: Pinocchio data to use (default: a fresh one).
+        data: work data of the legs' chains, :func:`chain_data` (default: fresh ones).
 
     Returns:
         q: (nq,) configuration; on failure the best iterate found (not clipped).
@@ -139,40 +194,42 @@ def solve_legs(
             ``knee_margin`` (2,) [rad] knee flexion from the extended knee [left, right],
             ``knee_ok`` (2,) bool, margin >= ``knee_margin`` (the straight-knee margin).
     """
-    model = robot.model
-    data = model.createData() if data is None else data
+    chains = _chains(robot)
+    datas = chain_data(robot) if data is None else data
     q = np.array(q_guess, dtype=float, copy=True)
     q[0:7] = pin.SE3ToXYZQUAT(base)
     info: dict[str, Any] = {"iterations": {}, "pos_error": {}, "rot_error": {}, "converged_side": {}}
     for side, target in feet.items():
         i = SIDES.index(side)
-        lq, lv = _leg_idx(robot, side)
-        fid = robot.sole_frame_ids[i]
-        offset = pin.SE3(np.eye(3), np.asarray(robot.sole_offsets[i], float))
-        A_off = offset.toActionMatrixInverse()
-        e, pos, rot, J = _sole_error(model, data, fid, offset, A_off, target, q, True, lv)
+        ch, cd = chains[i], datas[i]
+        lq = np.asarray(robot.leg_q[i], int)
+        qc = q[ch.q_of]  # the chain's configuration (a copy)
+        e, pos, rot, J = _sole_error(ch, cd, target, qc)
         cost = float(e @ e)
-        best = (cost, q[lq].copy(), pos, rot)
+        best = (cost, qc[ch.leg_q].copy(), pos, rot)
         lam = _LAMBDA0
         it = 0
-        full = np.zeros(model.nv)
+        full = None if ch.euclid is not None else np.zeros(ch.model.nv)
         while it < max_iter and not (pos < tol and rot < tol):
             it += 1
             H = J.T @ J
             g = J.T @ e
-            # H + lam (diag(H) + 1e-9 I), written on the diagonal (the same values)
             M = H.copy()
-            M[_DIAG] += lam * (H[_DIAG] + 1e-9)
+            M.flat[::7] += lam * (H.flat[::7] + 1e-9)  # H + lam (diag(H) + 1e-9 I)
             dv = _solve6(M, -g)
-            full[lv] = dv
-            q_new = pin.integrate(model, q, full)
-            e_n, pos_n, rot_n, J_n = _sole_error(model, data, fid, offset, A_off, target, q_new, True, lv)
+            if full is None:
+                q_new = qc.copy()
+                q_new[ch.euclid] += dv
+            else:
+                full[ch.leg_v] = dv
+                q_new = pin.integrate(ch.model, qc, full)
+            e_n, pos_n, rot_n, J_n = _sole_error(ch, cd, target, q_new)
             cost_n = float(e_n @ e_n)
             if cost_n < cost:
-                q, e, pos, rot, J, cost = q_new, e_n, pos_n, rot_n, J_n, cost_n
+                qc, e, pos, rot, J, cost = q_new, e_n, pos_n, rot_n, J_n, cost_n
                 lam = max(lam / 10.0, _LAMBDA_MIN)
                 if cost < best[0]:
-                    best = (cost, q[lq].copy(), pos, rot)
+                    best = (cost, qc[ch.leg_q].copy(), pos, rot)
             else:
                 lam = min(lam * 10.0, _LAMBDA_MAX)
                 if lam >= _LAMBDA_MAX:
@@ -229,7 +286,7 @@ def solve_legs_trajectory(
     if per_frame and q0.shape[0] != N:
         raise ValueError(f"q0 has {q0.shape[0]} frames, expected {N}")
     legs = np.concatenate([np.asarray(robot.leg_q[i], int) for i in range(2)])
-    data = robot.model.createData()
+    data = chain_data(robot)
     Q = np.empty((N, robot.model.nq))
     infos = []
     prev = q0[0] if per_frame else q0
