@@ -111,11 +111,12 @@ class SimReport:
         return d
 
 
-def _box_bottom_pose(xmat: np.ndarray, xpos: np.ndarray, half_height: float) -> np.ndarray:
+def _box_bottom_pose(xmat: np.ndarray, xpos: np.ndarray, half_height: float) -> tuple[float, float, float]:
     """(x, y, yaw) of the bottom-face centre of a box geom of MuJoCo orientation ``xmat`` (9,),
-    row-major), centre ``xpos`` (3,) and half height ``half_height`` [m]."""
-    p = xpos - xmat[2::3] * half_height  # the centre minus the box's z axis (column 2) times h
-    return np.array([p[0], p[1], np.arctan2(xmat[3], xmat[0])])
+    row-major), centre ``xpos`` (3,) and half height ``half_height`` [m]: the centre minus the
+    box's z axis (column 2) times h."""
+    return (float(xpos[0] - xmat[2] * half_height), float(xpos[1] - xmat[5] * half_height),
+            math.atan2(xmat[3], xmat[0]))
 
 
 #: a step's ZMP moment before any floor contact is read (never written to)
@@ -137,38 +138,42 @@ def _decode_pyramids(P: np.ndarray, friction: np.ndarray, out: np.ndarray) -> No
     out[:, 2] = (P[:, 2] - P[:, 3]) * friction[:, 1]
 
 
-def _anchor(prev: np.ndarray, feet) -> np.ndarray:
+_TWO_PI = 2.0 * math.pi
+
+
+def _anchor(prev: tuple, feet) -> tuple[float, float, float]:
     """The planar transform (yaw, x, y) that carries the plan's floor frame onto the measured one,
     from the soles that carry load where the plan has them in contact: ``feet`` holds (measured
-    (x, y, yaw), planned (x, y, yaw), normal force [N]) per such sole; the angle and the
-    translation are their force-weighted means. No loaded sole: ``prev`` is kept.
+    (x, y, yaw), planned (x, y, yaw), normal force [N]) per such sole; the angle (each sole's
+    difference wrapped to [-pi, pi)) and the translation are their force-weighted means. No
+    loaded sole: ``prev`` is kept. Scalar arithmetic: it runs at every step of a stabilized
+    execution.
 
     An open-loop robot drifts from the plan over a dance (a few degrees of sole spin per stance
     turn every later landing), so the plan's ZMP and centre of mass, which are placed relative to
     its soles, are compared with the measured ones relative to the measured soles."""
     if not feet:
         return prev
-    w = np.array([f for _, _, f in feet], float)
-    th = wrap_angle(np.array([m[2] - p[2] for m, p, _ in feet]))
-    yaw = float(np.arctan2(w @ np.sin(th), w @ np.cos(th)))
-    R = _rot(yaw)
-    tr = w[0] * (feet[0][0][:2] - R @ feet[0][1][:2])
-    for wi, (m, p, _) in zip(w[1:], feet[1:]):
-        tr = tr + wi * (m[:2] - R @ p[:2])
-    tr = tr / w.sum()
-    return np.array([yaw, tr[0], tr[1]])
-
-
-def _rot(yaw: float) -> np.ndarray:
-    """(2, 2) rotation of the floor plane by ``yaw`` [rad]."""
+    S = Cs = W = 0.0
+    for k, (m, p, f) in enumerate(feet):
+        th = (m[2] - p[2] + math.pi) % _TWO_PI - math.pi
+        if k:
+            S, Cs, W = S + f * math.sin(th), Cs + f * math.cos(th), W + f
+        else:
+            S, Cs, W = f * math.sin(th), f * math.cos(th), f
+    yaw = math.atan2(S, Cs)
     c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s], [s, c]])
+    tx = ty = 0.0
+    for k, (m, p, f) in enumerate(feet):
+        ax, ay = f * (m[0] - (c * p[0] - s * p[1])), f * (m[1] - (s * p[0] + c * p[1]))
+        tx, ty = (tx + ax, ty + ay) if k else (ax, ay)
+    return (yaw, tx / W, ty / W)
 
 
-def _apply(anchor: np.ndarray, p, R: np.ndarray | None = None) -> np.ndarray:
-    """A plan's floor point (x, y) in the measured floor frame (:func:`_anchor`); ``R``:
-    ``_rot(anchor[0])`` if the caller holds it."""
-    return (_rot(anchor[0]) if R is None else R) @ np.asarray(p, float)[:2] + anchor[1:]
+def _apply(anchor: tuple, p) -> tuple[float, float]:
+    """A plan's floor point (x, y) in the measured floor frame (:func:`_anchor`)."""
+    c, s = math.cos(anchor[0]), math.sin(anchor[0])
+    return (c * p[0] - s * p[1] + anchor[1], s * p[0] + c * p[1] + anchor[2])
 
 
 def _waist_shift_maps(robot, Q: np.ndarray, sim: SimModel) -> np.ndarray:
@@ -332,9 +337,10 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     ff_ratio, plan_sole = ex.ff_ratio, ex.plan_sole
     shift_maps = ex.shift_maps if stabilizer else None
     T_s, KN, REF, CTRL, com_ref = ex.T_s, ex.KN, ex.REF, ex.CTRL, ex.com_ref
-    e_waist, err_f = np.zeros(2), np.zeros(2)
-    anchor = np.zeros(3)  # (yaw, x, y): the plan's floor frame -> the measured one (see _anchor)
-    R_anchor = _rot(anchor[0])  # its rotation (_apply's)
+    ewx = ewy = 0.0  # the stabilizer's waist offset (floor axes) [m]
+    efx = efy = 0.0  # its filtered ZMP error [m]
+    anchor = (0.0, 0.0, 0.0)  # (yaw, x, y): the plan's floor frame -> the measured one (see _anchor)
+    ca, sa = 1.0, 0.0  # cos, sin of its yaw
     d.qpos[:] = qpos_from_pinocchio(sim, robot, Q[0])
     if len(t_ref) > 1:
         v0 = pin.difference(pm, Q[0], Q[1]) / (t_ref[1] - t_ref[0])
@@ -378,14 +384,21 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     effort_sat = 0.999 * sim.effort
     zref_all = motion.zmp_ref
     zref_ok = (np.all(np.isfinite(np.asarray(zref_all, float)), axis=1) if zref_all is not None
-               else np.zeros(len(t_ref), bool))
+               else np.zeros(len(t_ref), bool)).tolist()
+    zref_l = np.asarray(zref_all, float).tolist() if zref_all is not None else None
+    # per reference sample, as Python values: the loop reads a few of them at every step
+    C_l, plan_l, qz_l = C.tolist(), plan_sole.tolist(), Q[:, 2].tolist()
+    com_l = ex.com_ref.tolist() if shift_maps is not None else None
+    k_f = dt / P.stabilizer_filter_s
+    k_zmp, k_com, max_m = P.stabilizer_k_zmp, P.stabilizer_k_com, P.stabilizer_max_m
+    nan2 = (math.nan, math.nan)
     wall = time.perf_counter()
     for s in range(n + 1):
         t = float(T_s[s])
         kn = int(KN[s])  # nearest reference sample
         d.ctrl[:] = CTRL[s]
-        if shift_maps is not None:  # e_waist is in the floor's axes, the maps in the plan's
-            d.ctrl[:] += shift_maps[kn] @ (R_anchor.T @ e_waist)
+        if shift_maps is not None:  # the waist offset is in the floor's axes, the maps in the plan's
+            d.ctrl[:] += shift_maps[kn] @ np.array((ca * ewx + sa * ewy, ca * ewy - sa * ewx))
         if n_delay:
             cmd = d.ctrl.copy()
             if ring is None:
@@ -433,34 +446,38 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
                     mine = sides == i
                     if mine.any():
                         f_sole[i] = np.add.accumulate(fw[mine], axis=0)[-1]
-        if fall_t is None and d.qpos[2] < fall_height * Q[kn, 2]:
+        if fall_t is None and d.qpos[2] < fall_height * qz_l[kn]:
             fall_t, reason = t + dt, f"base at {d.qpos[2]:.3f} m, below {fall_height:g} of the planned {Q[kn][2]:.3f} m"
-        zref = zref_all[kn] if zref_all is not None else np.full(2, np.nan)
+        zref = zref_l[kn] if zref_l is not None else nan2
         # the soles' planar poses where the plan has them in contact (the anchor, slip and spin)
-        poses = [_box_bottom_pose(sole_xmat[i], sole_xpos[i], sole_h[i]) if C[kn, i] else None for i in range(2)]
+        c_kn = C_l[kn]
+        poses = [_box_bottom_pose(sole_xmat[i], sole_xpos[i], sole_h[i]) if c_kn[i] else None for i in (0, 1)]
         if shift_maps is not None:
-            anchor = _anchor(anchor, [(poses[i], plan_sole[kn, i], f_sole[i, 2])
-                                      for i in range(2) if C[kn, i] and f_sole[i, 2] > load])
-            R_anchor = _rot(anchor[0])  # this step's _apply and the next step's command
+            fs = f_sole[:, 2].tolist()
+            anchor = _anchor(anchor, [(poses[i], plan_l[kn][i], fs[i]) for i in (0, 1) if c_kn[i] and fs[i] > load])
+            ca, sa = math.cos(anchor[0]), math.sin(anchor[0])  # this step's and the next command's
+        mx, my = mom.tolist()
         if fz > 1e-6 and zref_ok[kn]:
-            e = mom / fz - zref
-            zerr.append(math.sqrt(e.dot(e)))  # np.linalg.norm's arithmetic
+            ezx, ezy = mx / fz - zref[0], my / fz - zref[1]
+            zerr.append(math.sqrt(ezx * ezx + ezy * ezy))
             if shift_maps is not None and fz > load:
-                err_f += (dt / P.stabilizer_filter_s) * (mom / fz - _apply(anchor, zref, R_anchor) - err_f)
+                zx, zy = _apply(anchor, zref)
+                efx, efy = efx + k_f * (mx / fz - zx - efx), efy + k_f * (my / fz - zy - efy)
         if shift_maps is not None:
-            e_waist += dt * (P.stabilizer_k_zmp * err_f
-                             - P.stabilizer_k_com * (d.subtree_com[0][:2] - _apply(anchor, com_ref[kn], R_anchor)))
-            nrm = math.sqrt(e_waist.dot(e_waist))
-            if nrm > P.stabilizer_max_m:
-                e_waist *= P.stabilizer_max_m / nrm
+            cx, cy = _apply(anchor, com_l[kn])
+            ewx = ewx + dt * (k_zmp * efx - k_com * (d.subtree_com[0, 0] - cx))
+            ewy = ewy + dt * (k_zmp * efy - k_com * (d.subtree_com[0, 1] - cy))
+            nrm = math.sqrt(ewx * ewx + ewy * ewy)
+            if nrm > max_m:
+                ewx, ewy = ewx * (max_m / nrm), ewy * (max_m / nrm)
         if s % every == 0:
             ser["t"].append(t + dt)
-            ser["zmp"].append(mom / fz if fz > 1e-6 else np.full(2, np.nan))
-            ser["zmp_ref"].append(np.asarray(zref, float))
+            ser["zmp"].append((mx / fz, my / fz) if fz > 1e-6 else nan2)
+            ser["zmp_ref"].append(zref)
             ser["base"].append(d.qpos[0:3].copy())
             ser["sole"].append([_box_bottom_pose(sole_xmat[i], sole_xpos[i], sole_h[i]) for i in (0, 1)])
             ser["sole_force"].append(f_sole.copy())
-            ser["waist_offset"].append(e_waist.copy())
+            ser["waist_offset"].append((ewx, ewy))
         for i in (0, 1):
             if poses[i] is not None:
                 POSE[s, i] = poses[i]
