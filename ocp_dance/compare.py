@@ -224,17 +224,19 @@ def simulate_run(run: RunResult, robot, sub: Callable[[str], None]) -> tuple[dic
     return sims, rows, walls
 
 
-def stress_row(run: RunResult, trials: int, sub: Callable[[str], None], jobs: int = 1) -> tuple[dict, float | None]:
+def stress_row(run: RunResult, trials: int, sub: Callable[[str], None], jobs: int = 1,
+               robot=None) -> tuple[dict, float | None]:
     """The stress suite (:func:`~ocp_dance.sim.stress.run_stress`, with the stabilizer, seed
     :data:`STRESS_SEED`) on one method's Motion: its entry in ``robustness.methods`` and its wall
-    time (None without a motion)."""
+    time (None without a motion). ``robot``: the Motion's robot, as it executed it (default the
+    one the Motion names)."""
     from .sim.stress import run_stress
 
     if run.motion is None:
         return {"status": "no motion"}, None
     t0 = time.perf_counter()
     rep = run_stress(run.motion, trials=trials, seed=STRESS_SEED, stabilizer=True, jobs=jobs,
-                     motion_path=str(run.paths.get("motion", "")) or None)
+                     motion_path=str(run.paths.get("motion", "")) or None, robot=robot)
     wall = time.perf_counter() - t0
     sub(f"{NAMES[run.method]} stress ({trials} trials per condition, stabilizer): "
         + ", ".join(f"{c} {100 * r.survival:.0f} %" for c, r in rep.conditions.items()) + f" in {wall:.1f} s")
@@ -271,7 +273,7 @@ def run_lane(method: str, prob, out: Path, prep, sub: Callable[[str], None], str
     lane = Lane(run)
     lane.sims, lane.sim_rows, lane.sim_walls = simulate_run(run, prep.robot, sub)
     if stress_trials > 0:
-        lane.stress, lane.stress_wall = stress_row(run, stress_trials, sub, stress_jobs)
+        lane.stress, lane.stress_wall = stress_row(run, stress_trials, sub, stress_jobs, prep.robot)
     return lane
 
 

@@ -287,6 +287,13 @@ def _references(motion, robot, sim: SimModel, feedforward: bool, stabilizer: boo
     return ex
 
 
+def prepare_references(motion, robot, stabilizer: bool = False) -> None:
+    """Compute (and keep, :func:`_references`) what every execution of ``motion`` on ``robot``'s
+    nominal model computes from the Motion alone, with the feed-forward (and the stabilizer's
+    maps with ``stabilizer``): executions in processes forked after this call inherit it."""
+    _references(motion, robot, build_model(robot), True, stabilizer)
+
+
 def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | None = None,
              series_dt: float = 0.01, feedforward: bool = True, stabilizer: bool = False,
              delay_s: float = 0.0, pushes=()) -> SimReport:

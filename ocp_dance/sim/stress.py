@@ -184,10 +184,16 @@ def perturbed_sim(robot, params: dict[str, Any]):
 _WORKER: dict[str, Any] = {}
 
 
+#: the parent's (Motion, robot) while its pool starts: a forked worker finds the very objects its
+#: parent prepared (their MuJoCo references computed once, inherited); a spawned one loads its own
+_PARENT: dict = {}
+
+
 def _init_worker(motion, stabilizer: bool) -> None:
     from ..robots.registry import load_motion_robot
 
-    _WORKER.update(motion=motion, robot=load_motion_robot(motion), stabilizer=stabilizer)
+    robot = _PARENT["robot"] if _PARENT.get("motion") is motion else load_motion_robot(motion)
+    _WORKER.update(motion=motion, robot=robot, stabilizer=stabilizer)
 
 
 def _run_trial(task: tuple[str, int, dict]) -> dict[str, Any]:
@@ -295,7 +301,8 @@ def _check(motion, robot, trials: int, seed: int, conditions: Sequence[str], job
 
 def run_stress(motion, trials: int = 20, seed: int = 0, stabilizer: bool = False,
                conditions: Sequence[str] = CONDITIONS, jobs: int = 1, settings: StressSettings | None = None,
-               motion_path: str | None = None, progress: Callable[[str], None] | None = None) -> StressReport:
+               motion_path: str | None = None, progress: Callable[[str], None] | None = None,
+               robot=None) -> StressReport:
     """Execute ``motion`` under every condition, ``trials`` times each (module docstring).
 
     Args:
@@ -308,6 +315,12 @@ def run_stress(motion, trials: int = 20, seed: int = 0, stabilizer: bool = False
         settings: perturbation sizes (default :class:`StressSettings`, e.g. ``push_n=1000``).
         motion_path: recorded in the report.
         progress: callable(str) for one line per finished condition, or None.
+        robot: the Motion's robot if the caller holds it (what its executions of this Motion
+            computed is reused); default :func:`~ocp_dance.robots.registry.load_motion_robot`'s.
+
+    What every trial's execution computes from the Motion alone (the servo targets, the
+    feed-forward, the stabilizer's maps: :func:`~ocp_dance.sim.run.prepare_references`) is
+    computed once, here, and inherited by the forked workers.
 
     Raises:
         InputError: bad trials / seed / jobs / conditions, a motion too short for its pushes or
@@ -318,10 +331,14 @@ def run_stress(motion, trials: int = 20, seed: int = 0, stabilizer: bool = False
 
     from ..robots.registry import load_motion_robot
 
+    from .run import prepare_references
+
     settings = settings or StressSettings()
     conditions = list(conditions)
-    robot = load_motion_robot(motion)
+    robot = load_motion_robot(motion) if robot is None else robot
     source = motion_path or "<motion>"
+    if motion.robot != robot.name:
+        raise InputError(source, "robot", f"a motion of {robot.name}, got one of {motion.robot}")
     _check(motion, robot, trials, seed, conditions, jobs, settings, source)
     plan = motion.plan_contact
     if plan is not None:
@@ -332,21 +349,15 @@ def run_stress(motion, trials: int = 20, seed: int = 0, stabilizer: bool = False
     results: list[dict | None] = [None] * len(tasks)
     left = {c: trials for c in conditions}
     wall = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(motion, stabilizer)) as ex:
-        futures = {ex.submit(_run_trial, task): k for k, task in enumerate(tasks)}
-        for fut in as_completed(futures):
-            k = futures[fut]
-            try:
-                results[k] = fut.result()
-            except BrokenProcessPool:
-                raise OcpDanceError(f"stress: a worker process died (killed or crashed) running trial {tasks[k][1]} "
-                                    f"of condition {tasks[k][0]}; no report written") from None
-            c = tasks[k][0]
-            left[c] -= 1
-            if left[c] == 0 and progress:
-                ok = sum(results[j]["completed"] for j, t in enumerate(tasks) if t[0] == c)
-                progress(f"  {c:<9} {ok}/{trials} survived ({time.perf_counter() - wall:.0f} s)")
+    prepare_references(motion, robot, stabilizer)
+    _PARENT.update(motion=motion, robot=robot)
+    try:
+        with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(motion, stabilizer)) as ex:
+            _run_all(ex, tasks, results, left, trials, wall, progress, BrokenProcessPool, as_completed)
+    finally:
+        _PARENT.clear()
     wall = time.perf_counter() - wall
+
     out: dict[str, ConditionResult] = {c: ConditionResult(c) for c in conditions}
     for (c, i, params), res in zip(tasks, results):
         t_fall = res["time_s"]
@@ -357,6 +368,25 @@ def run_stress(motion, trials: int = 20, seed: int = 0, stabilizer: bool = False
     return StressReport(motion_path=motion_path, robot=robot.name, duration_s=t1 - t0, trials=trials, seed=seed,
                         stabilizer=stabilizer, settings=settings, contact=robot.contact.as_dict(), conditions=out,
                         wall_s=wall)
+
+
+def _run_all(ex, tasks, results: list, left: dict, trials: int, wall: float, progress, BrokenProcessPool,
+             as_completed) -> None:
+    """Submit every trial to the pool ``ex``, collect the results in ``results`` and report each
+    condition when its last trial is in."""
+    futures = {ex.submit(_run_trial, task): k for k, task in enumerate(tasks)}
+    for fut in as_completed(futures):
+        k = futures[fut]
+        try:
+            results[k] = fut.result()
+        except BrokenProcessPool:
+            raise OcpDanceError(f"stress: a worker process died (killed or crashed) running trial {tasks[k][1]} "
+                                f"of condition {tasks[k][0]}; no report written") from None
+        c = tasks[k][0]
+        left[c] -= 1
+        if left[c] == 0 and progress:
+            ok = sum(results[j]["completed"] for j, t in enumerate(tasks) if t[0] == c)
+            progress(f"  {c:<9} {ok}/{trials} survived ({time.perf_counter() - wall:.0f} s)")
 
 
 def summary_lines(rep: StressReport, max_failures: int = 3) -> list[str]:
