@@ -226,6 +226,20 @@ def cmd_stress(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    """`export MOTION --format F --out FILE [--fps 30]` (:mod:`ocp_dance.export`)."""
+    from .export import export
+    from .motion import Motion
+    from .robots.registry import load_motion_robot
+
+    motion = Motion.load(args.motion)
+    robot = load_motion_robot(motion)
+    files = export(motion, robot, args.format, args.out, fps=args.fps, motion_path=args.motion)
+    _say(f"{args.motion}: {robot.name}, {len(motion.t)} samples -> {args.format} at {args.fps:g} fps: "
+         + ", ".join(str(f) for f in files))
+    return 0
+
+
 def cmd_robots(args) -> int:
     from .robots import describe_robots
 
@@ -424,6 +438,17 @@ def build_parser() -> argparse.ArgumentParser:
                    "(ocp_dance.bench.TARGETS: OCP / baseline <= 0.2, per iteration <= 5x the limit, doubled / "
                    "whole <= 2.2)")
     p.set_defaults(func=cmd_bench)
+
+    from .export import FORMATS
+
+    p = sub.add_parser("export", help="write a motion.npz for other tools: csv (root, quaternion xyzw, joints; JSON "
+                                      "sidecar), npz (with velocities, contacts and the plan's torques and wrenches), "
+                                      "mjcf (the MuJoCo scene and a qpos trajectory)")
+    p.add_argument("motion", help="motion.npz")
+    p.add_argument("--format", required=True, choices=FORMATS, help="csv, npz or mjcf")
+    p.add_argument("--out", required=True, help="output file (csv: FILE and FILE.json; mjcf: FILE and FILE.qpos.npz)")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second of the export (default 30)")
+    p.set_defaults(func=cmd_export)
 
     from .viz.view import register as register_view
 

@@ -11,8 +11,10 @@ TOML's text and path, the problem's execution parameters and the contact model t
 planned with; :func:`ocp_dance.robots.registry.robot_spec`); optional ``foot_force`` (N, 2)
 [N]: the plan's normal force on each sole [left, right], where the method plans forces (the
 OCP's solved corner forces, linearly interpolated between its knots; the execution's
-feed-forward distributes a double support's weight as the plan did). Anyone can check a Motion
-with Pinocchio alone.
+feed-forward distributes a double support's weight as the plan did); optional
+``contact_wrench`` (N, 2, 6) [N, N m]: where the method plans forces, the floor's wrench on
+each sole [left, right]: force (world axes), then its moment about the sole centre (world
+axes). Anyone can check a Motion with Pinocchio alone.
 """
 
 from __future__ import annotations
@@ -54,6 +56,9 @@ class Motion:
     robot_spec: dict[str, Any] | None = None
     #: (N, 2) [N] the plan's normal force per sole, or None (methods that plan no forces)
     foot_force: np.ndarray | None = None
+    #: (N, 2, 6) [N, N m] the plan's wrench on each sole (force, moment about its centre; world
+    #: axes), or None (methods that plan no forces)
+    contact_wrench: np.ndarray | None = None
 
     @property
     def plan_contact(self):
@@ -88,6 +93,7 @@ class Motion:
             stats_json=np.asarray(json.dumps(self.stats, default=json_default)),
             **({"robot_json": np.asarray(json.dumps(self.robot_spec, default=json_default))} if self.robot_spec else {}),
             **({"foot_force": np.asarray(self.foot_force, float)} if self.foot_force is not None else {}),
+            **({"contact_wrench": np.asarray(self.contact_wrench, float)} if self.contact_wrench is not None else {}),
         )
         tmp.replace(p)
 
@@ -136,12 +142,18 @@ class Motion:
             foot_force = np.asarray(z["foot_force"], float)
             if foot_force.shape != (n, 2) or not np.all(np.isfinite(foot_force)) or np.any(foot_force < 0):
                 raise MotionFormatError(p, "foot_force", f"expected ({n}, 2) finite normal forces >= 0 [N], got shape {foot_force.shape}")
+        wrench = None
+        if "contact_wrench" in z.files:
+            wrench = np.asarray(z["contact_wrench"], float)
+            if wrench.shape != (n, 2, 6) or not np.all(np.isfinite(wrench)):
+                raise MotionFormatError(p, "contact_wrench", f"expected ({n}, 2, 6) finite wrenches [N, N m], got shape "
+                                                             f"{wrench.shape}")
         return cls(
             t=t, q=q, joint_names=[str(x) for x in z["joint_names"]], robot=str(z["robot"]),
             contact=contact, zmp_ref=zmp, urdf=str(z["urdf"]),
             sole_frames=[str(x) for x in z["sole_frames"]], sole_offsets=np.asarray(z["sole_offsets"], float),
             sole_size=np.asarray(z["sole_size"], float), method=str(z["method"]), stats=stats, robot_spec=spec,
-            foot_force=foot_force,
+            foot_force=foot_force, contact_wrench=wrench,
         )
 
 

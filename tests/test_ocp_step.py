@@ -659,3 +659,29 @@ def test_a_fixed_final_state_is_met_and_its_redundant_rows_dropped(step_result, 
     assert np.abs(pin.difference(nlp.twin.model, res.q_reduced[-1], r.q_reduced[k_mid])[fr]).max() < 1e-7
     assert np.abs(res.v[-1, fr] - r.v[k_mid, fr]).max() < 1e-7
     assert np.abs(res.stance[-1] - r.stance[k_mid]).max() < 1e-9
+
+
+def test_motion_carries_the_plan_wrenches_and_export_their_torques(step_result, talos, tmp_path):
+    """to_motion's contact_wrench: per sole the corner forces' sum (its normal part the Motion's
+    foot_force) and moment; none on a foot in the air. The export's joint torques are the plan's
+    inverse dynamics: with those wrenches, the root's rows of rnea - J^T w vanish where the
+    dense motion meets its knots (Newton-Euler of the plan, checked by Pinocchio)."""
+    from ocp_dance.export import export, plan_generalized_forces, plan_joint_torques
+
+    m = to_motion(step_result, dt=0.005)
+    W = m.contact_wrench
+    assert W.shape == (len(m.t), 2, 6)
+    assert np.array_equal(W[:, :, 2], m.foot_force)
+    air = ~m.contact
+    assert np.abs(W[air]).max() < 1e-6
+    # the root's rows: the plan's Newton-Euler residual, at the knots inside the motion
+    G = plan_generalized_forces(m, talos)
+    ks = [int(round((tk - m.t[0]) / m.dt)) for tk in step_result.problem.knots[2:-2]]
+    mg = sum(I.mass for I in talos.model.inertias) * 9.81
+    worst_f, worst_m = float(np.abs(G[ks, :3]).max()) / mg, float(np.abs(G[ks, 3:6]).max()) / (mg * talos.leg_length)
+    print("root residual at the knots: force / mg", worst_f, "moment / (mg leg)", worst_m)
+    assert worst_f < 0.02 and worst_m < 0.02
+    tau_j = plan_joint_torques(m, talos)
+    assert tau_j.shape == (len(m.t), talos.nv - 6) and np.array_equal(tau_j, G[:, 6:])
+    z = np.load(export(m, talos, "npz", tmp_path / "m.npz", fps=200.0)[0])
+    assert np.abs(z["joint_torque"] - tau_j).max() < 1e-9 and np.abs(z["contact_wrench"] - W).max() < 1e-9

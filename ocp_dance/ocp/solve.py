@@ -383,8 +383,10 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
     On [t_k, t_k+1] the free joints follow ``integrate(q_k, d(s))`` with the C2 displacement
     :func:`~ocp_dance.ocp.terms.c2_displacement`; the driven upper-body joints follow
     their spline; the others are held at ``problem.q_upper_ref``. ``contact`` comes from the
-    task processors on the dense grid; ``zmp_ref`` is the CoP of the solved corner forces and
-    ``foot_force`` each sole's normal force, both linearly interpolated between knots.
+    task processors on the dense grid; ``zmp_ref`` is the CoP of the solved corner forces,
+    ``foot_force`` each sole's normal force and ``contact_wrench`` each sole's wrench (the
+    corner forces' sum and moment about the sole centre, world axes), all linearly
+    interpolated between knots.
 
     Raises:
         NoSolutionFound: the result is not a success (unless ``allow_failed``).
@@ -427,6 +429,16 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
     zmp = np.column_stack([np.interp(t, knots, cop_k[:, 0]), np.interp(t, knots, cop_k[:, 1])])
     # (the ray weights are >= 0 within the solver's tolerance: clipped, the forces stay >= 0)
     foot_force = np.column_stack([np.interp(t, knots, np.maximum(fz_k[:, i], 0.0)) for i in range(2)])
+    # each sole's contact wrench: the corner forces' sum and their moment about the sole centre
+    # (the stance pose's point on the floor), world axes, interpolated like the forces
+    W_k = np.zeros((len(knots), 2, 6))
+    for k in range(len(knots)):
+        for i in range(2):
+            f = result.forces[k, i]
+            centre = np.array([result.stance[k, i, 0], result.stance[k, i, 1], 0.0])
+            W_k[k, i, :3] = f.sum(axis=0)
+            W_k[k, i, 3:] = np.cross(corner_points(nlp, result.stance[k, i]) - centre, f).sum(axis=0)
+    wrench = np.stack([np.column_stack([np.interp(t, knots, W_k[:, i, j]) for j in range(6)]) for i in range(2)], axis=1)
     stats = {"success": result.success, "status": result.status, "iterations": result.iterations,
              "build_time_s": result.build_time, "solve_time_s": result.solve_time,
              "violations": result.violations, "cost_terms": result.cost_terms, "contact": robot.contact.as_dict()}
@@ -435,4 +447,5 @@ def to_motion(result: SolveResult, dt: float = 0.005, allow_failed: bool = False
     return Motion(t=t, q=Q, joint_names=list(robot.actuated_joints), robot=robot.name, contact=tt.contact,
                   zmp_ref=zmp, urdf=robot.urdf, sole_frames=list(robot.sole_frames),
                   sole_offsets=np.asarray(robot.sole_offsets), sole_size=np.asarray(robot.sole_size),
-                  method="ocp", stats=stats, robot_spec=robot_spec(robot), foot_force=foot_force)
+                  method="ocp", stats=stats, robot_spec=robot_spec(robot), foot_force=foot_force,
+                  contact_wrench=wrench)

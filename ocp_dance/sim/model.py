@@ -63,6 +63,7 @@ class SimModel:
             floor_geom: the floor's.
         kp, kd: (n,) servo gains [N m/rad, N m s/rad]; effort: (n,) force limits [N m].
         contact: the floor's :class:`~ocp_dance.contact.ContactModel`.
+        spec: the ``mujoco.MjSpec`` it was compiled from (``spec.to_xml()``: the scene as MJCF).
     """
 
     model: object
@@ -76,6 +77,7 @@ class SimModel:
     effort: np.ndarray
     contact: object = None
     sole_side: dict = None
+    spec: object = None
 
 
 def _quat_wxyz(R: np.ndarray) -> np.ndarray:
@@ -232,7 +234,7 @@ def build_model(robot, timestep: float | None = None, kp: np.ndarray | None = No
     dadr = np.array([model.jnt_dofadr[model.joint(n).id] for n in order])
     boxes = np.array([model.geom(b).id for b, _ in sole_names])
     side_of = {model.geom(n).id: i for i, (_, pts) in enumerate(sole_names) for n in pts}
-    return SimModel(model, order, qadr, dadr, boxes, model.geom("floor").id, kp_v, kd_v, effort, cm, side_of)
+    return SimModel(model, order, qadr, dadr, boxes, model.geom("floor").id, kp_v, kd_v, effort, cm, side_of, spec)
 
 
 def qpos_from_pinocchio(sim: SimModel, robot, q: np.ndarray) -> np.ndarray:
