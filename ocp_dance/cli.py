@@ -226,6 +226,22 @@ def cmd_stress(args) -> int:
     return 0
 
 
+def cmd_batch(args) -> int:
+    """`batch LIBRARY --out DIR`: every clip on every robot by every method, on Ray
+    (:mod:`ocp_dance.batch`)."""
+    from .batch import run_batch
+
+    methods = ["baseline", "ocp"] if args.method == "both" else [args.method]
+    robots = [r.strip() for r in args.robot.split(",") if r.strip()]
+    export = tuple(f.strip() for f in args.export.split(",") if f.strip()) if args.export else ()
+    if args.jobs is not None and args.jobs < 1:
+        raise OcpDanceError(f"--jobs: expected a whole number >= 1, got {args.jobs}")
+    rows = run_batch(args.library, args.out, robots, methods, simulate=args.simulate, address=args.address,
+                     jobs=args.jobs, timeout_s=args.timeout_s, force=args.force, export=export,
+                     progress=not args.no_progress, say=_say)
+    return 0 if rows else 1
+
+
 def cmd_export(args) -> int:
     """`export MOTION --format F --out FILE [--fps 30]` (:mod:`ocp_dance.export`)."""
     from .export import export
@@ -438,6 +454,22 @@ def build_parser() -> argparse.ArgumentParser:
                    "(ocp_dance.bench.TARGETS: OCP / baseline <= 0.2, per iteration <= 5x the limit, doubled / "
                    "whole <= 2.2)")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("batch", help="a library of captures on every robot by every method, on Ray (local or a "
+                                     "cluster): resumable, one row per job in DIR/index.html/md/json")
+    p.add_argument("library", help="a folder of captures, a glob pattern (quoted) or a library.toml")
+    p.add_argument("--out", required=True, help="output folder: DIR/<clip>/<robot>/<method>/ and the index")
+    p.add_argument("--robot", default="talos", help="comma-separated robots: registry names or robot TOML files "
+                                                    "(default talos)")
+    p.add_argument("--method", default="ocp", choices=("ocp", "baseline", "both"), help="default ocp")
+    p.add_argument("--simulate", action="store_true", help="execute each motion in MuJoCo, open loop and stabilized")
+    p.add_argument("--address", help="join this Ray cluster (ray start --head ...); default a local Ray of --jobs CPUs")
+    p.add_argument("--jobs", type=int, default=None, help="CPUs of the local Ray (default the machine's)")
+    p.add_argument("--timeout-s", type=float, default=None, help="[s] time limit of one job (default none)")
+    p.add_argument("--force", action="store_true", help="re-run jobs whose results exist for the same inputs")
+    p.add_argument("--export", default="", help="comma-separated export formats for every motion (csv,npz,mjcf)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_batch)
 
     from .export import FORMATS
 

@@ -66,6 +66,19 @@ def load_problem(path: str | Path) -> Problem:
         raise ProblemDefinitionError(p, "", f"cannot read ({e.strerror})") from None
     except tomllib.TOMLDecodeError as e:
         raise ProblemDefinitionError(p, "", f"expected TOML ({e})") from None
+    return problem_from_table(raw, p)
+
+
+def problem_from_table(raw: dict[str, Any], p: Path, base: Path | None = None, where: str = "") -> Problem:
+    """Check the problem-file keys of ``raw`` (a problem file's content, or one clip of a capture
+    library) and build the Problem; relative paths are taken from ``base`` (default the folder of
+    ``p``, the file named in errors; ``where`` prefixes the field names there, e.g. ``clip[2].``)."""
+    if where:
+        try:
+            return problem_from_table(raw, p, base)
+        except ProblemDefinitionError as e:
+            raise ProblemDefinitionError(p, where + e.field, e.expected) from None
+    base = p.parent if base is None else base
     unknown = sorted(set(raw) - TOP - TABLES)
     if unknown:
         raise ProblemDefinitionError(p, ", ".join(unknown), f"unknown key(s); known: {', '.join(sorted(TOP | TABLES))}")
@@ -74,7 +87,7 @@ def load_problem(path: str | Path) -> Problem:
     cap = _type(p, "capture", raw["capture"], (str,), "a path or \"synthetic\"")
     if cap != "synthetic":
         cp = Path(cap)
-        cp = cp if cp.is_absolute() else (p.parent / cp)
+        cp = cp if cp.is_absolute() else (base / cp)
         if not cp.exists():
             raise ProblemDefinitionError(p, "capture", f"file {cp} does not exist")
         cap = str(cp.resolve())
@@ -98,7 +111,7 @@ def load_problem(path: str | Path) -> Problem:
         if key in raw:
             setattr(prob, key, _type(p, key, raw[key], (str,), "a string"))
     if prob.skeleton and not Path(prob.skeleton).is_absolute():
-        prob.skeleton = str((p.parent / prob.skeleton).resolve())
+        prob.skeleton = str((base / prob.skeleton).resolve())
     rec = raw.get("recognition", {})
     if not isinstance(rec, dict):
         raise ProblemDefinitionError(p, "recognition", "expected a table")
