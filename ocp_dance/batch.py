@@ -282,6 +282,9 @@ def _job_body(spec: dict, raw: dict, out: Path, row: dict) -> None:
     _metrics_row(row, run, prep)
     if not run.ok:
         row["status"], row["reason"] = "failed", run.error
+        reach = [w for w in row["recognition_warnings"] if "flight" in w or "outside the paper's target class" in w]
+        if reach:  # why the dance may be beyond the method: what recognition saw
+            row["reason"] = f"{run.error}; recognition: {reach[0][:200]}"
         return
     row["status"] = "ok"
     sims: dict = {}
