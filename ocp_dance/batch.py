@@ -57,6 +57,8 @@ __all__ = ["CAPTURE_SUFFIXES", "INDEX_FORMAT", "Clip", "discover", "job_key", "r
 CAPTURE_SUFFIXES = (".c3d", ".bvh", ".amc", ".mat")
 INDEX_FORMAT = "ocp-dance/batch-index@1"
 ROW_FILE = "row.json"
+#: what stands for the job's folder in a worker's messages until the driver writes it
+_JOB_DIR = "<job folder>"
 #: the evaluator's figures a row carries (``ev.<key>`` in the index)
 EVAL_KEYS = ("zmp_margin_min_m", "joint_pos_violations", "joint_vel_ratio_max", "torque_ratio_max",
              "self_collision_min_m", "support_slip_max_m", "landing_err_max_m", "switch_timing_err_max_s",
@@ -264,6 +266,8 @@ def run_job(spec: dict, blobs: dict[str, bytes]) -> dict:
         except Exception as e:  # noqa: BLE001 - the row says it; the batch goes on
             row["status"], row["reason"] = "failed", f"{type(e).__name__}: {e}"
         row["wall_s"] = time.perf_counter() - t_all
+        if row.get("reason"):  # the job's files are written into its folder of OUT by the driver
+            row["reason"] = row["reason"].replace(str(out), _JOB_DIR)
         files = {str(f.relative_to(out)): f.read_bytes() for f in sorted(out.rglob("*")) if f.is_file()}
         return {"row": row, "files": files}
     finally:
@@ -344,6 +348,8 @@ def _store(out: Path, result: dict) -> dict:
 
     row = result["row"]
     d = _job_dir(out, row["clip"], row["robot"], row["method"])
+    if row.get("reason"):
+        row["reason"] = row["reason"].replace(_JOB_DIR, str(d))
     d.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{d.name}.new.", dir=d.parent))
     for rel, data in result["files"].items():
