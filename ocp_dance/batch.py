@@ -219,8 +219,8 @@ def _base_row(spec: dict) -> dict:
 
 def _metrics_row(row: dict, run, prep) -> None:
     rep = run.report or {}
-    row["recognition"] = rep.get("recognition")
-    row["recognition_warnings"] = rep.get("recognition_warnings", [])
+    row["recognition"] = prep.recognition.tasks.counts()
+    row["recognition_warnings"] = list(prep.recognition.warnings)
     row["duration_s"] = float(prep.upper_t[-1] - prep.upper_t[0]) if len(prep.upper_t) else None
     row["generation_s"] = run.timings.get("generation_s")
     row["total_s"] = run.timings.get("total_s")
