@@ -73,7 +73,8 @@ def test_batch_on_ray_isolates_resumes_and_indexes(tmp_path, synth_c3d):
                    f'[[clip]]\nname = "long"\ncapture = "{synth_c3d}"\n')
     out = tmp_path / "out"
     # the long clip (38 s of dance) cannot finish in 25 s; the short one (6 s) can
-    rows = run_batch(lib, out, ["talos"], ["baseline"], jobs=2, timeout_s=25.0, progress=False, say=lambda s: None)
+    rows = run_batch(lib, out, ["talos"], ["baseline"], jobs=2, timeout_s=25.0, export=("csv",), progress=False,
+                     say=lambda s: None)
     by = {r["clip"]: r for r in rows}
     assert by["short"]["status"] == "ok", by["short"]
     assert by["short"]["ev"]["zmp_margin_min_m"] is not None and by["short"]["recognition"]["STEP"] > 0
@@ -82,15 +83,18 @@ def test_batch_on_ray_isolates_resumes_and_indexes(tmp_path, synth_c3d):
     index = json.loads((out / "index.json").read_text())
     assert index["counts"] == {"ok": 1, "failed": 1, "timeout": 1} and len(index["rows"]) == 3
     assert (out / "short" / "talos" / "baseline" / "motion.npz").is_file()
+    assert json.loads((out / "short" / "talos" / "baseline" / "motion_export.csv.json").read_text())["robot"] == "talos"
     html = (out / "index.html").read_text()
     assert "short/talos/baseline/zmp.png" in html and "sortBy" in html
     # the same run again: nothing runs (the time limit is the same)
     t0 = time.perf_counter()
-    again = run_batch(lib, out, ["talos"], ["baseline"], jobs=2, timeout_s=25.0, progress=False, say=lambda s: None)
+    again = run_batch(lib, out, ["talos"], ["baseline"], jobs=2, timeout_s=25.0, export=("csv",), progress=False,
+                      say=lambda s: None)
     assert all(r.get("skipped") for r in again) and time.perf_counter() - t0 < 30
     # one result deleted: only that job runs
     shutil.rmtree(out / "corrupt")
-    third = run_batch(lib, out, ["talos"], ["baseline"], jobs=2, timeout_s=25.0, progress=False, say=lambda s: None)
+    third = run_batch(lib, out, ["talos"], ["baseline"], jobs=2, timeout_s=25.0, export=("csv",), progress=False,
+                      say=lambda s: None)
     assert [r["clip"] for r in third if not r.get("skipped")] == ["corrupt"]
     assert json.loads((out / "index.json").read_text())["counts"] == {"ok": 1, "failed": 1, "timeout": 1}
 
