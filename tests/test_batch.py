@@ -116,3 +116,20 @@ def test_index_renders_in_headless_chromium(tmp_path):
     dom = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom", files["html"].as_uri()],
                          capture_output=True, text=True, timeout=120).stdout
     assert "flight phases" in dom and dom.count("<tr>") == 3
+
+
+def test_bad_batch_requests_are_one_line_errors_and_write_nothing(tmp_path, synth_c3d):
+    import sys
+
+    lib = tmp_path / "library.toml"
+    lib.write_text(f'[[clip]]\ncapture = "{synth_c3d}"\n')
+    out = tmp_path / "out"
+    for extra, field in ((["--robot", "romeo"], "--robot"), (["--export", "bvh"], "--export"),
+                         (["--timeout-s", "0"], "--timeout-s")):
+        p = subprocess.run([sys.executable, "-m", "ocp_dance.cli", "batch", str(lib), "--out", str(out), *extra],
+                           capture_output=True, text=True)
+        assert p.returncode == 2 and p.stderr.count("\n") == 1 and field in p.stderr, p.stderr
+    p = subprocess.run([sys.executable, "-m", "ocp_dance.cli", "batch", str(tmp_path / "none"), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "expected a folder of captures" in p.stderr
+    assert not out.exists()
