@@ -111,11 +111,8 @@ def plan_generalized_forces(motion, robot) -> np.ndarray | None:
             w = W[k, i]
             if not np.any(w):
                 continue
-            fid = robot.sole_frame_ids[i]
-            M = data.oMf[fid]
-            c = M.act(np.asarray(robot.sole_offsets[i], float))  # the sole centre (world)
-            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED).copy()  # at the frame origin
-            J[:3] -= pin.skew(c - M.translation) @ J[3:]  # ... moved to the sole centre
+            c = data.oMf[robot.sole_frame_ids[i]].act(np.asarray(robot.sole_offsets[i], float))  # sole centre
+            J = np.vstack(robot.sole_point_jacobians(data, i, [[0.0, 0.0, 0.0]]))  # (6, nv) at the sole centre
             f = w[:3]
             tau -= J.T @ np.concatenate([f, w[3:] + np.cross(np.array([c[0], c[1], 0.0]) - c, f)])
         out[k] = tau
@@ -163,8 +160,7 @@ def resample(motion, robot, fps: float) -> Resampled:
         vel = np.column_stack([np.interp(tn, t, V[:, c[3]]) for c in cols])
     else:
         vel = np.tile((ang[1] - ang[0]) / (t[1] - t[0]), (n, 1))
-    near = np.clip(np.searchsorted(t, tn - 0.5 * np.diff(t).min()), 0, len(t) - 1)
-    near = np.where((near > 0) & (np.abs(t[near - 1] - tn) <= np.abs(t[near] - tn)), near - 1, near)
+    near = np.clip(np.rint((tn - t[0]) / (t[1] - t[0])).astype(int), 0, len(t) - 1)  # uniform samples
     contact = np.asarray(motion.contact, bool)[near]
     res = Resampled(float(fps), tn, pos, rot, dof, vel, contact, [c[0] for c in cols])
     if motion.contact_wrench is not None:

@@ -69,15 +69,10 @@ def load_problem(path: str | Path) -> Problem:
     return problem_from_table(raw, p)
 
 
-def problem_from_table(raw: dict[str, Any], p: Path, base: Path | None = None, where: str = "") -> Problem:
+def problem_from_table(raw: dict[str, Any], p: Path, base: Path | None = None) -> Problem:
     """Check the problem-file keys of ``raw`` (a problem file's content, or one clip of a capture
     library) and build the Problem; relative paths are taken from ``base`` (default the folder of
-    ``p``, the file named in errors; ``where`` prefixes the field names there, e.g. ``clip[2].``)."""
-    if where:
-        try:
-            return problem_from_table(raw, p, base)
-        except ProblemDefinitionError as e:
-            raise ProblemDefinitionError(p, where + e.field, e.expected) from None
+    ``p``, the file named in errors)."""
     base = p.parent if base is None else base
     unknown = sorted(set(raw) - TOP - TABLES)
     if unknown:

@@ -40,11 +40,6 @@ _LIMIT_EPS = 1e-9    # [rad] tolerance of the joint-limit check
 _DIAG = np.diag_indices(6)
 
 
-def _leg_idx(robot, side: str) -> tuple[np.ndarray, np.ndarray]:
-    i = SIDES.index(side)
-    return np.asarray(robot.leg_q[i], int), np.asarray(robot.leg_v[i], int)
-
-
 class _Chain:
     """One leg's kinematic chain as a Pinocchio model of its own: ``pin.buildReducedModel`` of the
     robot's model keeping the joints that support the sole frame (the root, any joint between it

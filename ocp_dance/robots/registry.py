@@ -323,6 +323,19 @@ class Robot:
         return pin.updateFramePlacement(self.model, data, self.sole_frame_ids[i]) * pin.SE3(
             np.eye(3), self.sole_offsets[i])
 
+    def sole_point_jacobians(self, data: pin.Data, side: int, points) -> tuple[np.ndarray, np.ndarray]:
+        """World-axes Jacobians at points of sole ``side`` (0 left, 1 right): ``points`` (k, 3) [m]
+        in the sole frame from the sole centre (the sole offset added). ``data`` must hold the
+        configuration's joint Jacobians and frame placements (``pin.computeJointJacobians``,
+        ``pin.updateFramePlacements``). Returns ``(Jp (3 k, nv), Jw (3, nv))``: the points' linear
+        velocity rows and the sole's angular velocity rows."""
+        fid = self.sole_frame_ids[side]
+        J6 = pin.getFrameJacobian(self.model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        R = data.oMf[fid].rotation
+        off = np.asarray(self.sole_offsets[side], float)
+        Jp = np.vstack([J6[:3] - pin.skew(R @ (off + np.asarray(p, float))) @ J6[3:] for p in points])
+        return Jp, J6[3:].copy()
+
     def knee_margin(self, q: np.ndarray) -> np.ndarray:
         """(2,) [rad] knee flexion from the extended knee [left, right] (fault if < theta_s)."""
         return self.knee_bend * (np.asarray(q)[self.knee_q] - self.knee_straight)

@@ -48,20 +48,10 @@ EPS_FORCE = 1e-8
 W_PLAN_SPLIT = 1e3
 
 
-def _sole_corner_jacobians(robot, q, data, side: int, pin) -> np.ndarray:
+def _sole_corner_jacobians(robot, data, side: int) -> np.ndarray:
     """(12, nv) stacked world-frame Jacobians of the four bottom corners of sole ``side``."""
-    model = robot.model
-    fid = robot.sole_frame_ids[side]
-    J6 = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-    M = data.oMf[fid]
     L, W = (float(x) for x in robot.sole_size)
-    off = np.asarray(robot.sole_offsets[side], float)
-    rows = []
-    for sx in (-1, 1):
-        for sy in (-1, 1):
-            r = M.rotation @ (off + [sx * L / 2, sy * W / 2, 0.0])
-            rows.append(J6[:3] - pin.skew(r) @ J6[3:])
-    return np.vstack(rows)
+    return robot.sole_point_jacobians(data, side, [[sx * L / 2, sy * W / 2, 0.0] for sx in (-1, 1) for sy in (-1, 1)])[0]
 
 
 def _rays(c: float, n: int) -> np.ndarray:
@@ -127,7 +117,7 @@ def feedforward_torques(motion, robot, mu: float | None = None) -> tuple[np.ndar
             continue
         pin.computeJointJacobians(model, data, Q[k])
         pin.updateFramePlacements(model, data)
-        J = np.vstack([_sole_corner_jacobians(robot, Q[k], data, i, pin) for i in sides])  # (12 n, nv)
+        J = np.vstack([_sole_corner_jacobians(robot, data, i) for i in sides])  # (12 n, nv)
         Jb, Jj = J[:, :6].T, J[:, 6:].T  # the root's and the joints' generalized force of f: J^T f
         fz_plan = F_plan[k, sides] if F_plan is not None and len(sides) == 2 else None
         f = _distribute(Jb, Jj, tau_full, effort, c, scale, fz_plan)

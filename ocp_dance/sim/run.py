@@ -343,7 +343,7 @@ def simulate(motion, robot, sim: SimModel | None = None, fall_height: float | No
     t_ref, Q, pm = ex.t_ref, ex.Q, robot.model
     ff_ratio, plan_sole = ex.ff_ratio, ex.plan_sole
     shift_maps = ex.shift_maps if stabilizer else None
-    T_s, KN, REF, CTRL, com_ref = ex.T_s, ex.KN, ex.REF, ex.CTRL, ex.com_ref
+    T_s, KN, REF, CTRL = ex.T_s, ex.KN, ex.REF, ex.CTRL
     ewx = ewy = 0.0  # the stabilizer's waist offset (floor axes) [m]
     efx = efy = 0.0  # its filtered ZMP error [m]
     anchor = (0.0, 0.0, 0.0)  # (yaw, x, y): the plan's floor frame -> the measured one (see _anchor)

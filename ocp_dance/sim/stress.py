@@ -326,8 +326,7 @@ def run_stress(motion, trials: int = 20, seed: int = 0, stabilizer: bool = False
         InputError: bad trials / seed / jobs / conditions, a motion too short for its pushes or
             not of its robot.
     """
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
+    from concurrent.futures import ProcessPoolExecutor
 
     from ..robots.registry import load_motion_robot
 
@@ -353,7 +352,7 @@ def run_stress(motion, trials: int = 20, seed: int = 0, stabilizer: bool = False
     _PARENT.update(motion=motion, robot=robot)
     try:
         with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(motion, stabilizer)) as ex:
-            _run_all(ex, tasks, results, left, trials, wall, progress, BrokenProcessPool, as_completed)
+            _run_all(ex, tasks, results, left, trials, wall, progress)
     finally:
         _PARENT.clear()
     wall = time.perf_counter() - wall
@@ -370,10 +369,12 @@ def run_stress(motion, trials: int = 20, seed: int = 0, stabilizer: bool = False
                         wall_s=wall)
 
 
-def _run_all(ex, tasks, results: list, left: dict, trials: int, wall: float, progress, BrokenProcessPool,
-             as_completed) -> None:
+def _run_all(ex, tasks, results: list, left: dict, trials: int, wall: float, progress) -> None:
     """Submit every trial to the pool ``ex``, collect the results in ``results`` and report each
     condition when its last trial is in."""
+    from concurrent.futures import as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
     futures = {ex.submit(_run_trial, task): k for k, task in enumerate(tasks)}
     for fut in as_completed(futures):
         k = futures[fut]
