@@ -25,7 +25,8 @@ of its worker, and returns its row and its files' bytes; the driver writes them 
 
 :func:`write_index` writes ``OUT/index.json`` (``ocp-dance/batch-index@1``), ``index.md``,
 ``index.html`` (one sortable row per job, thumbnails of its ZMP figure, links to its folder,
-figures and viewer page) and the library's figures ``outcomes.png`` and ``length_vs_time.png``.
+figures and viewer page, the Ray node that ran it) and the library's figures ``outcomes.png`` and
+``length_vs_time.png``.
 """
 
 from __future__ import annotations
@@ -247,6 +248,7 @@ def run_job(spec: dict, blobs: dict[str, bytes]) -> dict:
     os.environ["OCP_DANCE_THREADS"] = os.environ.get("OCP_DANCE_JOB_THREADS", "1")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     row = _base_row(spec)
+    row["node"] = _where()
     t_all = time.perf_counter()
     tmp = Path(tempfile.mkdtemp(prefix="ocp-dance-job-"))
     try:
@@ -272,6 +274,23 @@ def run_job(spec: dict, blobs: dict[str, bytes]) -> dict:
         return {"row": row, "files": files}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _where() -> dict:
+    """Where this job runs: the host, the process and, inside a Ray task, the Ray node (its id and
+    address: two nodes on one machine share a host name but not a node id)."""
+    import socket
+
+    where: dict[str, Any] = {"host": socket.gethostname(), "pid": os.getpid(), "node_id": None, "node_ip": None}
+    try:
+        import ray
+
+        if ray.is_initialized():
+            where["node_id"] = ray.get_runtime_context().get_node_id()
+            where["node_ip"] = ray.util.get_node_ip_address()
+    except Exception:  # noqa: BLE001 - outside Ray, or an older Ray: the host says enough
+        pass
+    return where
 
 
 def _job_body(spec: dict, raw: dict, out: Path, row: dict) -> None:
@@ -424,6 +443,8 @@ def run_batch(library: str | Path, out: str | Path, robots: list[str], methods: 
     if timeout_s is not None and not timeout_s > 0:
         raise InputError("--timeout-s", "", f"expected a time > 0 [s], got {timeout_s}")
     clips = discover(library)
+    if address:
+        _check_address(address)
     out.mkdir(parents=True, exist_ok=True)
     specs, rows = [], {}
     for clip in clips:
@@ -454,13 +475,32 @@ def run_batch(library: str | Path, out: str | Path, robots: list[str], methods: 
     return all_rows
 
 
+def _check_address(address: str) -> None:
+    """A ``host:port`` that nothing answers is a one-line error now (Ray itself would retry for
+    minutes). Other forms (``auto``, ``ray://...``) are Ray's to judge."""
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "/" in host:
+        return
+    try:
+        socket.create_connection((host or "127.0.0.1", int(port)), timeout=5.0).close()
+    except OSError as e:
+        raise InputError("--address", "", f"no Ray cluster answers at {address} ({e.strerror or e}); start one "
+                                          f"with `ray start --head --port {port}`") from None
+
+
 def _run_on_ray(ray, specs, rows, out, address, jobs, timeout_s, progress, say) -> None:
     from tqdm import tqdm
 
     started_here = not ray.is_initialized()
     if started_here:
         kw = {"address": address} if address else {"num_cpus": int(jobs)}
-        ray.init(include_dashboard=False, log_to_driver=False, ignore_reinit_error=True, **kw)
+        try:
+            ray.init(include_dashboard=False, log_to_driver=False, ignore_reinit_error=True, **kw)
+        except ConnectionError as e:  # Ray's AuthenticationError is one too
+            raise InputError("--address" if address else "ray", "", "cannot start or join Ray: "
+                             + " ".join(str(e).split())[:400]) from None
     task = ray.remote(num_cpus=1, max_retries=0)(run_job)
     slots = max(1, int(ray.cluster_resources().get("CPU", jobs)))
     queue = list(specs)
@@ -546,6 +586,10 @@ def _columns():
         v = [x.get("slip_max_m") for x in s.values() if x.get("slip_max_m") is not None]
         return _fmt(max(v), 1e3) if v else ""
 
+    def node(r):  # the Ray node's id (shortened) and host; empty for a job that never ran
+        w = r.get("node") or {}
+        return " ".join(x for x in ((w.get("node_id") or "")[:8], w.get("host") or "") if x)
+
     def rec(r):
         c = r.get("recognition") or {}
         return " ".join(f"{k} {v}" for k, v in c.items()) if c else ""
@@ -558,7 +602,7 @@ def _columns():
             ("velocity ratio", ev("joint_vel_ratio_max", 1, 2), ""), ("torque ratio", ev("torque_ratio_max", 1, 2), ""),
             ("landing err", ev("landing_err_max_m", 1e3), "mm"), ("timing err", ev("switch_timing_err_max_s", 1e3), "ms"),
             ("squat err", ev("squat_depth_err_max_m", 1e3), "mm"), ("open loop", sim("open_loop"), ""),
-            ("stabilizer", sim("stabilizer"), ""), ("MuJoCo slip", slip, "mm")]
+            ("stabilizer", sim("stabilizer"), ""), ("MuJoCo slip", slip, "mm"), ("node", node, "")]
 
 
 def write_index(out: str | Path, rows: list[dict]) -> dict[str, Path]:
@@ -572,7 +616,14 @@ def write_index(out: str | Path, rows: list[dict]) -> dict[str, Path]:
     counts: dict[str, int] = {}
     for r in rows:
         counts[r.get("status", "?")] = counts.get(r.get("status", "?"), 0) + 1
-    write_json(files["json"], {"format": INDEX_FORMAT, "version": __version__, "counts": counts, "rows": rows})
+    nodes: dict[str, int] = {}  # jobs per Ray node (or host, outside Ray) that ran them
+    for r in rows:
+        w = r.get("node") or {}
+        n = w.get("node_id") or w.get("host")
+        if n:
+            nodes[n] = nodes.get(n, 0) + 1
+    write_json(files["json"], {"format": INDEX_FORMAT, "version": __version__, "counts": counts, "nodes": nodes,
+                               "rows": rows})
     cols = _columns()
     head = [f"{t} [{u}]" if u else t for t, _, u in cols]
     md = ["# Batch results", "", ", ".join(f"{k}: {v}" for k, v in sorted(counts.items())), "",
