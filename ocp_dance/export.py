@@ -6,7 +6,8 @@ interpolation (``scipy.spatial.transform.Slerp``, quaternions kept in one hemisp
 motion), the joint angles linearly; frame times ``t0 + i / fps`` up to the Motion's end. At a
 Motion sample the frame is that sample (to rounding). Quaternions are ``(x, y, z, w)``, the
 root is Pinocchio's free-flyer (the root body's origin in the world, the world <- root
-rotation); joints are in the robot's actuated order (``robot.actuated_joints``, the Motion's
+rotation of the URDF's own root link: for a robot whose TOML turns the root, ``root_yaw_deg``,
+the turn is undone, so the rows replay on the unmodified URDF); joints are in the robot's actuated order (``robot.actuated_joints``, the Motion's
 ``joint_names``, which is also the MuJoCo model's actuator order).
 
 * ``csv``: one row per frame, no header: root position (x y z) [m], root orientation (x y z w),
@@ -179,6 +180,16 @@ def _source(motion, motion_path) -> dict:
             "problem": st.get("problem"), "capture": st.get("capture")}
 
 
+def _urdf_root_rot(rot: np.ndarray, root_yaw: float) -> np.ndarray:
+    """(n, 4) xyzw world <- URDF root link of (n, 4) world <- the robot's root frame, which the
+    loader turned by ``root_yaw`` [rad] about z (``root_yaw_deg``): R_urdf = R Rz(-root_yaw)."""
+    if root_yaw == 0.0:
+        return rot
+    from scipy.spatial.transform import Rotation
+
+    return (Rotation.from_quat(rot) * Rotation.from_euler("z", -root_yaw)).as_quat()
+
+
 def export(motion, robot, fmt: str, out: str | Path, fps: float = 30.0, motion_path: str | Path | None = None) -> list[Path]:
     """Write ``motion`` (of ``robot``) in format ``fmt`` (one of :data:`FORMATS`) to ``out``;
     returns the files written (each written to a temporary name, then moved into place).
@@ -197,19 +208,20 @@ def export(motion, robot, fmt: str, out: str | Path, fps: float = 30.0, motion_p
     out.parent.mkdir(parents=True, exist_ok=True)
     r = resample(motion, robot, fps)
     src = _source(motion, motion_path)
+    urdf_rot = _urdf_root_rot(r.root_rot, robot.root_yaw)  # the URDF's own root frame, for other tools
     if fmt == "csv":
-        rows = np.column_stack([r.root_pos, r.root_rot, r.dof_pos])
+        rows = np.column_stack([r.root_pos, urdf_rot, r.dof_pos])
         side = out.with_name(out.name + ".json")
         meta = {"format": CSV_FORMAT, "robot": robot.name, "urdf": motion.urdf, "fps": r.fps, "n_frames": len(r.t),
                 "t0_s": float(r.t[0]),
                 "columns": ["root_x", "root_y", "root_z", "root_qx", "root_qy", "root_qz", "root_qw", *r.joint_names],
-                "units": "m for the root position, a unit quaternion (x, y, z, w) world <- root, rad for the joints",
+                "units": "m for the root position, a unit quaternion (x, y, z, w) world <- the URDF's root link, rad for the joints",
                 "source": src}
         write_atomic(out, lambda p: np.savetxt(p, rows, delimiter=",", fmt="%.12g"))
         write_atomic(side, lambda p: p.write_text(json.dumps(meta, indent=1) + "\n"))
         return [out, side]
     if fmt == "npz":
-        arrays = dict(fps=np.asarray(r.fps), root_pos=r.root_pos, root_rot=r.root_rot, dof_pos=r.dof_pos,
+        arrays = dict(fps=np.asarray(r.fps), root_pos=r.root_pos, root_rot=urdf_rot, dof_pos=r.dof_pos,
                       dof_vel=r.dof_vel, joint_names=np.asarray(r.joint_names, dtype=str), contact=r.contact,
                       robot=np.asarray(robot.name), source=np.asarray(json.dumps(src)))
         if r.contact_wrench is not None:

@@ -258,7 +258,7 @@ def test_non_physical_inertia_is_balanced_as_mujoco_does():
     model.inertias[j] = pin.Inertia(0.57, np.array([0.01, 0.0, -0.02]), bad)
     before = [model.inertias[i].copy() for i in range(model.njoints)]
     notes = balance_inertias(model)
-    assert len(notes) == 1 and "arm_right_4_joint" in notes[0] and "A + B >= C" in notes[0]
+    assert len(notes) == 1 and "arm_right_4_joint" in notes[0] and "A + B < C" in notes[0]
     ev = np.linalg.eigvalsh(model.inertias[j].inertia)
     spec = mujoco.MjSpec()
     spec.compiler.balanceinertia = True
@@ -267,6 +267,27 @@ def test_non_physical_inertia_is_balanced_as_mujoco_does():
     assert np.allclose(ev, mujoco.MjSpec.compile(spec).body_inertia[1], rtol=1e-9)
     assert model.inertias[j].mass == 0.57 and np.allclose(model.inertias[j].lever, [0.01, 0.0, -0.02])
     assert all(model.inertias[i] == before[i] for i in range(model.njoints) if i != j)
+
+
+def test_zero_inertia_gets_a_small_balls_and_mujoco_compiles_it():
+    """A body with mass and no inertia (iCub's reduced URDF has several) gets a 10 mm ball's of
+    its mass; MuJoCo compiles the robot (it refuses zero moments)."""
+    import numpy as np
+    import pinocchio as pin
+
+    from ocp_dance.robots.registry import POINT_BODY_RADIUS_M, balance_inertias
+
+    model = pin.Model(load_robot("talos").model)
+    j = model.getJointId("arm_right_4_joint")
+    model.inertias[j] = pin.Inertia(0.5, np.zeros(3), np.zeros((3, 3)))
+    notes = balance_inertias(model)
+    assert len(notes) == 1 and "ball" in notes[0]
+    assert np.allclose(model.inertias[j].inertia, 0.4 * 0.5 * POINT_BODY_RADIUS_M ** 2 * np.eye(3))
+    icub = load_robot("icub")
+    assert sum("no inertia" in n or "ball" in n for n in icub.model_notes) >= 3
+    from ocp_dance.sim.model import build_model
+
+    assert build_model(icub).model.nbody == icub.model.njoints
 
 
 def test_example_robot_outside_the_registry_loads_and_simulates():

@@ -232,6 +232,9 @@ class Robot:
     foot_y: float
     feet_x: float | None
     sim: SimParams = field(default_factory=SimParams)
+    #: [rad] the URDF root frame's turn about z that makes x point where the robot faces
+    #: (``root_yaw_deg``; :func:`turn_root` applied it to ``model``)
+    root_yaw: float = 0.0
     #: the robot TOML's text as loaded (what a Motion carries, :func:`robot_spec`)
     toml_text: str = field(default="", repr=False)
     #: what the loader changed in the URDF's model (one line each: :func:`balance_inertias`)
@@ -250,7 +253,10 @@ class Robot:
     def geometry_model(self) -> pin.GeometryModel:
         """Collision GeometryModel (built on first use: loading the meshes takes ~0.1-1 s)."""
         if self._geometry is None:
-            self._geometry = build_collision_model(self.model, self.urdf_path)
+            try:
+                self._geometry = build_collision_model(self.model, self.urdf_path, self.root_yaw)
+            except ValueError as e:
+                raise RobotConfigError(self.config_path, "urdf", f"{self.urdf_path}: {e}") from None
         return self._geometry
 
     @property
@@ -291,20 +297,32 @@ class Robot:
             RobotConfigError: the height cannot be reached or violates joint limits.
         """
         h = float(self.execution.h_w if h_w is None else h_w)
+        if h >= self.extended_waist_height:
+            raise RobotConfigError(self.config_path, "execution.h_w",
+                                   f"{h} m is not below the extended-leg waist height {self.extended_waist_height:.4f} m; "
+                                   + self.height_advice())
         if h not in self._standing:
             solver = self._stance_solver()
             try:
                 x, _ = solver.height_stance(h, self.knee_straight, self.knee_bend)
             except StanceError as e:
-                raise RobotConfigError(self.config_path, "execution.h_w", f"no standing posture at {h} m: {e}") from None
+                raise RobotConfigError(self.config_path, "execution.h_w",
+                                       f"no standing posture at {h} m: {e}; {self.height_advice()}") from None
             q = solver.configuration(x)
             bad = [n for n, lo, v, hi in zip(self.actuated_joints, self.q_lower, q[7:], self.q_upper)
                    if not lo - 1e-9 <= v <= hi + 1e-9]
             if bad:
                 raise RobotConfigError(self.config_path, "execution.h_w",
-                                       f"standing posture at {h} m violates the limits of {', '.join(bad)}")
+                                       f"standing posture at {h} m violates the limits of {', '.join(bad)}; "
+                                       + self.height_advice())
             self._standing[h] = q
         return self._standing[h].copy()
+
+    def height_advice(self) -> str:
+        """The standing heights this robot can hold, in words (:mod:`ocp_dance.robots.feasible`)."""
+        from .feasible import describe_ranges, height_ranges
+
+        return describe_ranges(height_ranges(self))
 
     def sole_placement(self, q: np.ndarray, side: str, data: pin.Data | None = None) -> pin.SE3:
         """World placement of a sole centre (sole frame placement times the sole offset).
@@ -336,6 +354,15 @@ class Robot:
         Jp = np.vstack([J6[:3] - pin.skew(R @ (off + np.asarray(p, float))) @ J6[3:] for p in points])
         return Jp, J6[3:].copy()
 
+    def leg_sides(self) -> dict[int, str]:
+        """Joint id -> ``"left"`` / ``"right"`` for every joint of a leg (its chain and what hangs
+        below its first joint)."""
+        out = {}
+        for s in SIDES:
+            first = self.model.getJointId(self.leg_joints[s][0])
+            out.update({j: s for j in range(1, self.model.njoints) if first in self.model.supports[j]})
+        return out
+
     def knee_margin(self, q: np.ndarray) -> np.ndarray:
         """(2,) [rad] knee flexion from the extended knee [left, right] (fault if < theta_s)."""
         return self.knee_bend * (np.asarray(q)[self.knee_q] - self.knee_straight)
@@ -364,10 +391,189 @@ def package_dirs() -> list[str]:
     return [str(r.parent.parent), str(r.parent), str(r)]
 
 
-def build_collision_model(model: pin.Model, urdf_path: Path) -> pin.GeometryModel:
-    """Collision GeometryModel of ``urdf_path`` for ``model`` (meshes become coal BVHs)."""
-    dirs = package_dirs() + [str(Path(urdf_path).resolve().parent.parent)]
-    return pin.buildGeomFromUrdf(model, str(urdf_path), pin.GeometryType.COLLISION, package_dirs=dirs)
+#: how a Collada file's declared up axis turns its vertices into the URDF's z-up link frame
+#: (the ROS convention, as RViz and Gazebo read them; Pinocchio's mesh loader keeps the file's raw
+#: coordinates whatever the file declares)
+_COLLADA_UP = {"Z_UP": np.eye(3), "Y_UP": pin.rpy.rpyToMatrix(np.pi / 2, 0.0, 0.0),
+               "X_UP": pin.rpy.rpyToMatrix(0.0, -np.pi / 2, 0.0)}
+
+
+def collada_up(mesh_path: str) -> np.ndarray:
+    """(3, 3) rotation from a mesh file's own axes to its link's, by the Collada ``<up_axis>`` it
+    declares (identity for Z_UP, for other formats and for files that cannot be read)."""
+    if not str(mesh_path).lower().endswith(".dae"):
+        return np.eye(3)
+    try:
+        with open(mesh_path, "rb") as fh:
+            head = fh.read(65536).decode("utf-8", "replace")
+    except OSError:
+        return np.eye(3)
+    i = head.find("<up_axis>")
+    up = head[i + 9:head.find("</up_axis>", i)].strip() if i >= 0 else "Y_UP"  # Collada's default: Y_UP
+    return _COLLADA_UP.get(up, np.eye(3))
+
+
+def add_turned_frame(model: pin.Model, frame: str, rpy) -> str:
+    """Add to ``model`` a frame turned by ``rpy`` [rad] (roll, pitch, yaw: URDF's convention) from
+    ``frame``, at its origin on the same body, named ``frame + SOLE_SUFFIX``; returns the name. A
+    sole frame whose URDF frame is not laid along the foot (``feet.<side>.rpy``).
+
+    Raises:
+        ValueError: ``frame`` is not in the model, or the new name is taken.
+    """
+    if not model.existFrame(frame):
+        raise ValueError(f"frame {frame!r} not in the URDF")
+    name = frame + SOLE_SUFFIX
+    if model.existFrame(name):
+        raise ValueError(f"frame {name!r} is already in the URDF")
+    fid = model.getFrameId(frame)
+    f = model.frames[fid]
+    R = pin.rpy.rpyToMatrix(*[float(v) for v in rpy])
+    model.addFrame(pin.Frame(name, f.parentJoint, fid, f.placement * pin.SE3(R, np.zeros(3)), pin.FrameType.OP_FRAME),
+                   False)
+    return name
+
+
+#: the name of a turned sole frame: its URDF frame's name followed by this (:func:`add_turned_frame`)
+SOLE_SUFFIX = "#sole"
+
+
+#: [rad] the position limits a continuous (unbounded) URDF joint gets (:func:`urdf_model`)
+CONTINUOUS_LIMIT = math.pi
+
+
+def _quiet_urdf_parse(build):
+    """``build()`` with the process's standard error caught: urdfdom, under Pinocchio, prints its
+    complaints there itself, several lines each. Returns what ``build`` returns (what was printed
+    printed again); on failure raises one ValueError line: Pinocchio's message and the parser's
+    last complaints (without their source-file locations)."""
+    import os
+    import sys
+    import tempfile
+
+    sys.stderr.flush()
+    with tempfile.TemporaryFile() as tmp:
+        saved = os.dup(2)
+        os.dup2(tmp.fileno(), 2)
+        try:
+            out, err = build(), None
+        except Exception as e:  # noqa: BLE001 - Pinocchio raises bare RuntimeError/ValueError
+            out, err = None, e
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        said = tmp.read().decode("utf-8", "replace")
+    if err is None:
+        if said:
+            sys.stderr.write(said)
+        return out
+    lines = [" ".join(x.split()[1:]) for x in said.splitlines() if x.strip().startswith("Error:")]
+    why = (str(err).strip().splitlines() or [type(err).__name__])[0]
+    lines = list(dict.fromkeys(lines))
+    if lines:  # the last ones: where the parser gave up
+        why += " (" + (f"{len(lines) - 3} more, then: " if len(lines) > 3 else "") + "; ".join(lines[-3:]) + ")"
+    raise ValueError(why) from None
+
+
+def urdf_model(urdf_path: str | Path) -> tuple[pin.Model, list[str]]:
+    """The Pinocchio model of a URDF with a free-flyer root, each continuous joint made revolute.
+
+    Pinocchio gives a continuous joint two configuration variables (cos, sin) and one velocity;
+    the robot's configuration layout (one value per joint after the root) takes one each, so such
+    a joint becomes a revolute joint about the same axis with limits +/- CONTINUOUS_LIMIT, its
+    effort and velocity limits, inertia, frames and ids unchanged (a continuous wrist or head turns
+    at most half a turn either way: enough to dance). Returns (model, one note per joint changed).
+
+    Raises:
+        ValueError: (one line) a URDF Pinocchio cannot read, with what its URDF parser said.
+    """
+    model = _quiet_urdf_parse(lambda: pin.buildModelFromUrdf(str(urdf_path), pin.JointModelFreeFlyer()))
+    kinds = {"JointModelRUBX": pin.JointModelRX, "JointModelRUBY": pin.JointModelRY, "JointModelRUBZ": pin.JointModelRZ}
+    unbounded = [j for j in range(2, model.njoints) if model.joints[j].nq == 2 and model.joints[j].nv == 1
+                 and (model.joints[j].shortname() in kinds or "RevoluteUnbounded" in model.joints[j].shortname())]
+    if not unbounded:
+        return model, []
+    data = model.createData()
+    pin.computeJointJacobians(model, data, pin.neutral(model))
+    new = pin.Model()
+    new.name = model.name
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        iq, iv = slice(jm.idx_q, jm.idx_q + jm.nq), slice(jm.idx_v, jm.idx_v + jm.nv)
+        lo, hi = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
+        if j in unbounded:
+            name = jm.shortname()
+            if name in kinds:
+                jm = kinds[name]()
+            else:  # the axis in the joint frame: its local Jacobian's angular part
+                jm = pin.JointModelRevoluteUnaligned(pin.getJointJacobian(model, data, j, pin.LOCAL)[3:, jm.idx_v])
+            lo, hi = np.array([-CONTINUOUS_LIMIT]), np.array([CONTINUOUS_LIMIT])
+        jid = new.addJoint(model.parents[j], jm, model.jointPlacements[j], model.names[j], model.effortLimit[iv],
+                           model.velocityLimit[iv], lo, hi)
+        new.appendBodyToJoint(jid, model.inertias[j], pin.SE3.Identity())
+        nv = slice(new.joints[jid].idx_v, new.joints[jid].idx_v + new.joints[jid].nv)
+        for attr in ("armature", "friction", "damping", "rotorInertia", "rotorGearRatio"):
+            getattr(new, attr)[nv] = getattr(model, attr)[iv]
+    for f in list(model.frames)[1:]:
+        new.addFrame(pin.Frame(f), False)
+    new.gravity = model.gravity
+    names = ", ".join(model.names[j] for j in unbounded)
+    return new, [f"{urdf_path}: continuous joint(s) {names} made revolute with limits +/- {CONTINUOUS_LIMIT:.4f} rad "
+                 "(one configuration value per joint)"]
+
+
+def turn_root(model: pin.Model, yaw: float) -> None:
+    """Turn the free-flyer root's frame by ``yaw`` [rad] about its z axis, in place: the root's
+    children, its body's inertia and its frames are re-expressed in the turned frame, so every
+    body stays where it was and only the root's own axes change (a URDF whose root frame faces
+    backward: ``yaw = pi`` makes x point where the robot faces)."""
+    if yaw == 0.0:
+        return
+    Zi = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, yaw), np.zeros(3)).inverse()
+    for j in range(2, model.njoints):
+        if model.parents[j] == 1:
+            model.jointPlacements[j] = Zi * model.jointPlacements[j]
+    model.inertias[1] = model.inertias[1].se3Action(Zi)
+    for f in model.frames:
+        if f.parentJoint == 1:
+            f.placement = Zi * f.placement
+
+
+def _adapt_geometry(geom: pin.GeometryModel, root_yaw: float) -> pin.GeometryModel:
+    Zi = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, root_yaw), np.zeros(3)).inverse()
+    for go in geom.geometryObjects:
+        C = collada_up(go.meshPath)
+        if not np.array_equal(C, np.eye(3)):
+            go.placement = go.placement * pin.SE3(C, np.zeros(3))
+        if root_yaw != 0.0 and go.parentJoint == 1:
+            go.placement = Zi * go.placement
+    return geom
+
+
+def build_collision_model(model: pin.Model, urdf_path: Path, root_yaw: float = 0.0,
+                          kind: pin.GeometryType = pin.GeometryType.COLLISION) -> pin.GeometryModel:
+    """Collision (or ``kind``) GeometryModel of ``urdf_path`` for ``model`` (meshes become coal
+    BVHs), with each Collada mesh turned by its declared up axis (:func:`collada_up`) and, for a
+    model whose root was turned by ``root_yaw`` [rad] (:func:`turn_root`), the root's geometry
+    turned with it. Mesh paths resolve in example-robot-data's folders, then in the URDF's own
+    folder and each folder above it, nearest first (a relative ``meshes/x.stl`` beside the URDF;
+    ``package://NAME/...`` in the folder holding NAME, wherever the package was unpacked), then
+    in ``ROS_PACKAGE_PATH`` (Pinocchio's own rule).
+
+    Raises:
+        ValueError: (one line) a mesh that is not found or cannot be read.
+    """
+    here = Path(urdf_path).resolve().parent
+    dirs = package_dirs() + [str(d) for d in (here, *here.parents)]
+    try:
+        geom = pin.buildGeomFromUrdf(model, str(urdf_path), kind, package_dirs=dirs)
+    except Exception as e:  # noqa: BLE001 - Pinocchio raises bare ValueError/RuntimeError
+        lines = str(e).strip().splitlines() or [type(e).__name__]
+        raise ValueError(f"its {str(kind).rsplit('.', 1)[-1].lower()} geometry cannot be loaded: {lines[0].rstrip('.')} (mesh "
+                         "paths are searched beside the URDF and in every folder above it, in example-robot-data "
+                         "and in ROS_PACKAGE_PATH)") from None
+    return _adapt_geometry(geom, root_yaw)
 
 
 _CACHE: dict[tuple[str, float], Robot] = {}
@@ -518,13 +724,15 @@ def _vector(v: Any, source: object, key: str, n: int) -> np.ndarray:
 # Building a Robot from its TOML
 # --------------------------------------------------------------------------------------------
 
-TOP_KEYS = {"name", "urdf", "srdf", "feet", "joints", "standing", "execution", "upper_body_map", "contact", "sim",
+TOP_KEYS = {"name", "urdf", "srdf", "root_yaw_deg", "feet", "joints", "standing", "execution", "upper_body_map", "contact", "sim",
             "actuators"}
 
 #: [kg m^2] reflected rotor inertia of a joint the robot TOML gives no data for
 #: (``[actuators].armature_default``): the order of a small geared servo's, and the constant the
 #: simulator used for every joint before the robot TOML carried it.
 DEFAULT_ARMATURE = 0.01
+#: [m] the radius of the ball whose inertia a body of zero inertia gets (:func:`balance_inertias`)
+POINT_BODY_RADIUS_M = 0.01
 
 
 def _build(path: Path, text: str | None = None) -> Robot:
@@ -548,14 +756,16 @@ def _build(path: Path, text: str | None = None) -> Robot:
         if not srdf_path.is_file():
             raise RobotConfigError(src, "srdf", f"file not found: {srdf_path}")
     try:
-        model = pin.buildModelFromUrdf(str(urdf_path), pin.JointModelFreeFlyer())
+        model, continuous = urdf_model(urdf_path)
     except Exception as e:  # noqa: BLE001 - Pinocchio raises bare RuntimeError/ValueError
         raise RobotConfigError(src, "urdf", f"Pinocchio cannot load it: {str(e).splitlines()[0]}") from None
 
+    root_yaw = math.radians(_number(raw.get("root_yaw_deg", 0.0), src, "root_yaw_deg"))
+    turn_root(model, root_yaw)
     joint_names = list(model.names)[2:]
     frame_names = [f.name for f in model.frames]
     model.armature[:] = _armature(raw, model, joint_names, srdf_path, src)
-    model_notes = balance_inertias(model, f"{src}: urdf")
+    model_notes = continuous + balance_inertias(model, f"{src}: urdf")
 
     def joint_id(jname: str, key: str) -> int:
         if not model.existJointName(jname) or jname not in joint_names:
@@ -574,10 +784,15 @@ def _build(path: Path, text: str | None = None) -> Robot:
     sole_frames, sole_ids, offsets = [], [], []
     for side in SIDES:
         t = _table(_get(feet, side, src, "feet"), src, f"feet.{side}")
-        _no_unknown(t, {"frame", "sole_offset"}, src, f"feet.{side}")
+        _no_unknown(t, {"frame", "sole_offset", "rpy"}, src, f"feet.{side}")
         fr = _string(_get(t, "frame", src, f"feet.{side}"), src, f"feet.{side}.frame")
         if not model.existFrame(fr):
             raise FrameNotFound(f"{src}: feet.{side}.frame", fr, frame_names)
+        if "rpy" in t:  # the sole's axes turned from the frame's: a frame of their own
+            try:
+                fr = add_turned_frame(model, fr, _vector(t["rpy"], src, f"feet.{side}.rpy", 3))
+            except ValueError as e:
+                raise RobotConfigError(src, f"feet.{side}.rpy", str(e)) from None
         sole_frames.append(fr)
         sole_ids.append(model.getFrameId(fr))
         offsets.append(_vector(_get(t, "sole_offset", src, f"feet.{side}"), src, f"feet.{side}.sole_offset", 3))
@@ -743,11 +958,9 @@ def _build(path: Path, text: str | None = None) -> Robot:
     hip = data.oMi[model.getJointId(legs["left"][0])].translation
     sole = (data.oMf[sole_ids[0]] * pin.SE3(np.eye(3), offsets_arr[0])).translation
     leg_length = float(np.linalg.norm(hip - sole))
-    z_ext = float(x_ext[1])
-    if execution.h_w >= z_ext:
-        raise RobotConfigError(src, "execution.h_w", f"{execution.h_w} m must be below the extended-leg waist height {z_ext:.4f} m")
+    z_ext = float(x_ext[1])  # h_w is checked against it by standing_q, which says the feasible range
 
-    return Robot(
+    robot = Robot(
         name=name, config_path=path, toml_text=text, sim=sim, urdf=urdf, urdf_path=urdf_path, srdf_path=srdf_path, model=model,
         sole_frames=(sole_frames[0], sole_frames[1]), sole_frame_ids=(sole_ids[0], sole_ids[1]),
         sole_offsets=offsets_arr, contact=contact,
@@ -761,14 +974,19 @@ def _build(path: Path, text: str | None = None) -> Robot:
         execution=execution, actuated_joints=tuple(joint_names), q_lower=lower, q_upper=upper_lim, v_max=vmax,
         mass=float(pin.computeTotalMass(model)), knee_straight=knee_straight, knee_bend=knee_bend,
         extended_waist_height=z_ext, leg_length=leg_length, foot_y=foot_y, feet_x=feet_x,
-        model_notes=tuple(model_notes),
+        model_notes=tuple(model_notes), root_yaw=root_yaw,
     )
+    if execution.h_w >= z_ext:
+        raise RobotConfigError(src, "execution.h_w", f"{execution.h_w} m is not below the extended-leg waist height "
+                                                     f"{z_ext:.4f} m; {robot.height_advice()}")
+    return robot
 
 
 def balance_inertias(model: pin.Model, where: str = "urdf") -> list[str]:
     """Make every body's rotational inertia physical, in place; one note per body changed.
 
-    A rigid body's principal moments satisfy ``A + B >= C`` (every permutation). A URDF that
+    A rigid body's principal moments are positive and satisfy ``A + B >= C`` (every
+    permutation); iCub's reduced URDF gives several leg bodies no inertia at all. A URDF that
     violates it (example-robot-data's Romeo: RShoulderYaw 0.66, 0.68, 6.57 g m^2, its mirror
     LShoulderYaw is physical) cannot be simulated (MuJoCo refuses to compile it) and gives
     the OCP a body no rigid body has. Such a body's three moments are set to their mean about
@@ -782,13 +1000,17 @@ def balance_inertias(model: pin.Model, where: str = "urdf") -> list[str]:
         if I.mass <= 0.0:
             continue
         ev = np.sort(np.linalg.eigvalsh(np.asarray(I.inertia, float)))
-        if ev[0] + ev[1] >= ev[2] * (1.0 - 1e-9):
-            continue
+        if ev[0] > 0.0 and ev[0] + ev[1] >= ev[2] * (1.0 - 1e-9):
+            continue  # physical (a zero moment is not: MuJoCo wants them positive)
         mean = float(ev.mean())
+        floor = 0.4 * I.mass * POINT_BODY_RADIUS_M ** 2  # a zero (or negative) inertia: a small ball's
+        how = f"set to their mean {1e3 * mean:.3g} g m^2 (as MuJoCo's balanceinertia)"
+        if mean < floor:
+            mean, how = floor, (f"set to a {1e3 * POINT_BODY_RADIUS_M:.0f} mm ball's of its mass, {1e3 * floor:.3g} "
+                                "g m^2 (their mean is not positive)")
         model.inertias[j] = pin.Inertia(I.mass, I.lever, mean * np.eye(3))
         notes.append(f"{where}: the body on joint {model.names[j]} has a non-physical inertia (principal moments "
-                     f"{', '.join(f'{1e3 * x:.3g}' for x in ev)} g m^2 violate A + B >= C); set to their mean "
-                     f"{1e3 * mean:.3g} g m^2 (as MuJoCo's balanceinertia)")
+                     f"{', '.join(f'{1e3 * x:.3g}' for x in ev)} g m^2: not all positive, or A + B < C); {how}")
     return notes
 
 

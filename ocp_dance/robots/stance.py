@@ -5,7 +5,8 @@ centres on the floor (z = 0) at (0, +y_f, 0) and (0, -y_f, 0), soles flat and pa
 the world x axis, and the upper body at a given pose. The free quantities are the twelve
 leg joints, x_r and z_r; they are fixed by the two sole placements (12 equations), a
 sagittal rule (the whole-body CoM above the sole centres, or a given sole x in the root
-frame) and either the root height z_r or the two knee angles.
+frame) and either the root height z_r or a knee angle (the straighter knee's, when the legs
+differ: :meth:`StanceSolver.knee_stance`).
 
 Solved by Levenberg-Marquardt with a finite-difference Jacobian (14 unknowns), to a residual
 below 1e-10 (m, rad).
@@ -72,7 +73,8 @@ class StanceSolver:
         q[self.leg_idx] = x[2:]
         return q
 
-    def _residual(self, x: np.ndarray, height: float | None, knees: np.ndarray | None) -> np.ndarray:
+    def _residual(self, x: np.ndarray, height: float | None, knees: np.ndarray | None,
+                  knee_side: int | None = None) -> np.ndarray:
         model, data = self.spec.model, self.data
         q = self.configuration(x)
         com = pin.centerOfMass(model, data, q)  # also runs forward kinematics
@@ -87,7 +89,8 @@ class StanceSolver:
         if height is not None:
             r.append([x[1] - height])
         if knees is not None:
-            r.append(x[self.knee_cols] - knees)
+            cols = self.knee_cols if knee_side is None else [self.knee_cols[knee_side]]
+            r.append(x[cols] - (knees if knee_side is None else knees[[knee_side]]))
         return np.concatenate(r)
 
     def solve(
@@ -96,6 +99,7 @@ class StanceSolver:
         height: float | None = None,
         knees: np.ndarray | None = None,
         max_iter: int = 100,
+        knee_side: int | None = None,
     ) -> np.ndarray:
         """Levenberg-Marquardt on the stance equations.
 
@@ -103,6 +107,7 @@ class StanceSolver:
             x0: (14,) initial unknowns [x_r, z_r, q_left(6), q_right(6)] ([m], [rad]).
             height: [m] root height to impose, or None.
             knees: (2,) [rad] knee angles to impose, or None.
+            knee_side: impose only ``knees[knee_side]`` (0 left, 1 right); None: both.
 
         Returns:
             (14,) solved unknowns.
@@ -112,7 +117,7 @@ class StanceSolver:
         """
         x = np.asarray(x0, float).copy()
         lam, eps = 1e-6, 1e-7
-        r = self._residual(x, height, knees)
+        r = self._residual(x, height, knees, knee_side)
         for _ in range(max_iter):
             if np.linalg.norm(r) < TOL:
                 return x
@@ -120,10 +125,11 @@ class StanceSolver:
             for i in range(len(x)):
                 dx = np.zeros_like(x)
                 dx[i] = eps
-                J[:, i] = (self._residual(x + dx, height, knees) - self._residual(x - dx, height, knees)) / (2 * eps)
+                J[:, i] = (self._residual(x + dx, height, knees, knee_side)
+                           - self._residual(x - dx, height, knees, knee_side)) / (2 * eps)
             while True:
                 step = np.linalg.solve(J.T @ J + lam * np.eye(len(x)), -J.T @ r)
-                r_new = self._residual(x + step, height, knees)
+                r_new = self._residual(x + step, height, knees, knee_side)
                 if np.linalg.norm(r_new) < np.linalg.norm(r):
                     x, r, lam = x + step, r_new, max(lam / 10, 1e-12)
                     break
@@ -145,8 +151,31 @@ class StanceSolver:
         return np.concatenate([[0.0, -z], np.zeros(len(self.leg_idx))])
 
     def knee_stance(self, knees: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
-        """Stance with the knees at ``knees`` (2,) [rad]; the root height follows."""
-        return self.solve(self.initial() if x0 is None else x0, knees=np.asarray(knees, float))
+        """Stance with the knees at ``knees`` (2,) [rad]; the root height follows.
+
+        Both knees imposed make one equation more than there are unknowns: they agree on a
+        mirror-symmetric robot only. When they do not (legs that differ, even by 0.1 mm: iCub's),
+        one knee is imposed at a time, from ``x0`` with both knees at their values, and the stance
+        with the lower root is kept: there each knee is at least as bent as asked, the longer
+        leg's a little more.
+        """
+        knees = np.asarray(knees, float)
+        x0 = self.initial() if x0 is None else np.asarray(x0, float)
+        try:
+            return self.solve(x0, knees=knees)
+        except StanceError as e:
+            err = e
+        start = x0.copy()
+        start[self.knee_cols] = knees
+        sols = []
+        for side in (0, 1):
+            try:
+                sols.append(self.solve(start, knees=knees, knee_side=side))
+            except StanceError:
+                continue
+        if not sols:
+            raise err
+        return min(sols, key=lambda v: v[1])
 
     def height_stance(
         self, height: float, knee_straight: np.ndarray, bend: float, max_bend: float = 2.0

@@ -51,7 +51,7 @@ from meshcat.commands import SetAnimation
 
 from ..errors import InputError, RobotNotFound
 from ..motion import Motion
-from ..robots.registry import Robot, load_motion_robot, package_dirs
+from ..robots.registry import Robot, build_collision_model, load_motion_robot
 
 #: [1/s] animation frames per second of motion time (the page's and the live server's).
 FPS = 30
@@ -203,8 +203,7 @@ def _point_tracks(points: np.ndarray) -> list[AnimationTrack]:
 
 def _visual_model(robot: Robot) -> pin.GeometryModel:
     """The robot's visual GeometryModel (the URDF's ``<visual>`` meshes)."""
-    dirs = package_dirs() + [str(Path(robot.urdf_path).resolve().parent.parent)]
-    return pin.buildGeomFromUrdf(robot.model, str(robot.urdf_path), pin.GeometryType.VISUAL, package_dirs=dirs)
+    return build_collision_model(robot.model, robot.urdf_path, robot.root_yaw, pin.GeometryType.VISUAL)
 
 
 def _support_phases(s: _Shown, samples: np.ndarray) -> list[tuple[int, int, np.ndarray]]:
