@@ -257,10 +257,51 @@ def cmd_export(args) -> int:
 
 
 def cmd_robots(args) -> int:
-    from .robots import describe_robots
+    """`robots [FILE.toml ...]`: one line per registry robot, then per robot TOML given."""
+    from .robots import describe_robots, load_robot
 
     for line in describe_robots():
         _say(line)
+    for f in args.files:
+        _say(load_robot(f, cache=False).describe() + f"  ({f})")
+    return 0
+
+
+def cmd_robot_init(args) -> int:
+    """`robot init URDF [--srdf FILE] --out robot.toml` (:mod:`ocp_dance.robots.draft`)."""
+    from .robots.draft import draft_robot, write_draft
+
+    d = draft_robot(args.urdf, args.out, srdf=args.srdf, name=args.name)
+    files = write_draft(d, args.out, force=args.force)
+    for n in d.notes:
+        _say(f"note: {n}")
+    for u in d.undecided:
+        _say(f"undecided: {u}")
+    _say(f"robot init: wrote {', '.join(str(f) for f in files)}"
+         + (f"; {len(d.undecided)} thing(s) undecided: edit them, then" if d.undecided else "; next:")
+         + f" ocp-dance robot check {args.out}")
+    return 1 if d.undecided else 0
+
+
+def cmd_robot_check(args) -> int:
+    """`robot check robot.toml [--figure FILE]` (:mod:`ocp_dance.robots.check`): one line per
+    problem (errors on stderr, exit 2), the robot's summary and its standing figure."""
+    from .robots.check import check_robot, summary
+    from .viz.figures import standing_pose
+
+    res = check_robot(args.robot)
+    for p in res.problems:
+        if p.level == "error":
+            print(f"ocp-dance: error: {p.line(args.robot)}", file=sys.stderr)
+        else:
+            _say(f"warning: {p.line(args.robot)}")
+    if res.robot is None or not res.ok:
+        return EXIT_INPUT
+    for line in summary(res):
+        _say(line)
+    fig = standing_pose(res.robot, args.figure or f"{res.robot.name}_standing.png")
+    _say(f"robot check: {args.robot} is usable ({sum(p.level == 'warning' for p in res.problems)} warning(s)); "
+         f"standing pose: {fig}")
     return 0
 
 
@@ -486,8 +527,25 @@ def build_parser() -> argparse.ArgumentParser:
 
     register_view(sub)
 
-    p = sub.add_parser("robots", help="list the robots of the registry")
+    p = sub.add_parser("robots", help="list the robots of the registry, and any robot TOML given")
+    p.add_argument("files", nargs="*", help="robot TOML files to list too")
     p.set_defaults(func=cmd_robots)
+
+    p = sub.add_parser("robot", help="bring your own robot: draft its TOML from the URDF (init), check it (check)")
+    rsub = p.add_subparsers(dest="robot_cmd", required=True)
+    q = rsub.add_parser("init", help="draft a robot TOML from a URDF: legs, feet, soles, standing height inside the "
+                                     "joint and effort limits, collision pairs, the dancer's map; guesses marked")
+    q.add_argument("urdf", help="the robot's URDF")
+    q.add_argument("--srdf", help="its SRDF (collision pairs; pairs between the legs are kept checked)")
+    q.add_argument("--out", required=True, help="the robot TOML to write (an SRDF beside it when one is needed)")
+    q.add_argument("--name", help="the robot's name (default the URDF's robot name)")
+    q.add_argument("--force", action="store_true", help="overwrite existing files")
+    q.set_defaults(func=cmd_robot_init)
+    q = rsub.add_parser("check", help="check a robot TOML field by field against its model; print its summary and "
+                                      "draw its standing pose")
+    q.add_argument("robot", help="robot TOML")
+    q.add_argument("--figure", help="standing-pose picture (PNG; default NAME_standing.png here)")
+    q.set_defaults(func=cmd_robot_check)
     return ap
 
 

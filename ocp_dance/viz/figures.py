@@ -306,3 +306,43 @@ def stress_figure(report: dict, path: str | Path, title: str | None = None) -> P
     b.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     mode = "stabilizer" if report.get("stabilizer") else "open loop"
     return _save(fig, path, title or f"stress: {report.get('motion') or 'motion'} ({report.get('robot')}, {mode})", dpi=90)
+
+
+def standing_pose(robot, path: str | Path) -> Path:
+    """The standing pose from the front, the side and above, with the sole rectangles, the
+    CoM and its projection; written to ``path`` (PNG)."""
+    import pinocchio as pin
+
+    plt = _plt()
+    model, data = robot.model, robot.model.createData()
+    q = robot.standing_q()
+    pin.forwardKinematics(model, data, q)
+    pin.updateFramePlacements(model, data)
+    com = pin.centerOfMass(model, data, q)
+    P = np.array([data.oMi[j].translation for j in range(model.njoints)])
+    corners = []
+    lx, ly = robot.sole_size / 2
+    for i, side in enumerate(("left", "right")):
+        M = robot.sole_placement(q, side)
+        c = np.array([M.act(np.array([sx * lx, sy * ly, 0.0])) for sx, sy in ((1, 1), (1, -1), (-1, -1), (-1, 1), (1, 1))])
+        corners.append(c)
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4.6))
+    for ax, (a, b, title) in zip(axes, ((1, 2, "front (y, z)"), (0, 2, "side (x, z)"), (0, 1, "above (x, y)"))):
+        for j in range(2, model.njoints):
+            p = model.parents[j]
+            ax.plot([P[p, a], P[j, a]], [P[p, b], P[j, b]], "-", color="0.3", lw=1.5)
+        ax.plot(P[1:, a], P[1:, b], "o", color="0.2", ms=2.5)
+        for c in corners:
+            ax.plot(c[:, a], c[:, b], "-", color="tab:blue", lw=2)
+        ax.plot(com[a], com[b], "x", color="tab:red", ms=9, mew=2, label="CoM")
+        if b == 2:
+            ax.plot([com[a], com[a]], [com[b], 0.0], ":", color="tab:red")
+            ax.axhline(0.0, color="0.6", lw=0.8)
+        ax.set_aspect("equal")
+        ax.set_title(title)
+        ax.set_xlabel("xyz"[a] + " [m]")
+        ax.set_ylabel("xyz"[b] + " [m]")
+    axes[0].legend(loc="upper right")
+    return _save(fig, path, f"{robot.name} standing at h_w = {robot.execution.h_w:.3f} m: soles "
+                            f"{robot.sole_size[0] * 1e3:.0f} x {robot.sole_size[1] * 1e3:.0f} mm (blue), CoM (red)", 90)
+
