@@ -105,7 +105,7 @@ def test_solve_short_synthetic_dance(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("text, needle", [
-    ('capture = "synthetic"\nrobot = "asimo"\n', "known robots: g1, talos"),
+    ('capture = "synthetic"\nrobot = "asimo"\n', "known robots: g1, icub, talos"),
     ('capture = "missing.c3d"\n', "does not exist"),
     ('capture = "synthetic"\n[execution]\nh_w = "high"\n', "execution.h_w"),
     ('capture = "synthetic"\nunits = "furlong"\n', "units"),
