@@ -74,6 +74,69 @@ def test_no_adjacent_pairs(checker):
         assert ja != jb and m.parents[ja] != jb and m.parents[jb] != ja
 
 
+def _urdf_bodies(urdf_path):
+    """From the URDF's XML alone: each link's rigid body (links joined by fixed joints are one
+    body, named by its top link), each body's parent body, and the bodies with a <collision>."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(urdf_path).getroot()
+    parent, fixed = {}, {}
+    for j in root.findall("joint"):
+        c, p = j.find("child").get("link"), j.find("parent").get("link")
+        parent[c], fixed[c] = p, j.get("type") == "fixed"
+
+    def body(link):
+        while fixed.get(link, False):
+            link = parent[link]
+        return link
+
+    shaped = {body(link.get("name")) for link in root.findall("link") if link.find("collision") is not None}
+    bparent = {body(c): body(p) for c, p in parent.items() if not fixed[c]}
+    return body, bparent, shaped
+
+
+@pytest.mark.parametrize("name", ["talos", "g1", "icub"])
+def test_links_joined_through_shapeless_links_are_adjacent(name):
+    """A pair is checked only if a link with a shape lies between its two links (or they are on
+    different branches); links joined through shapeless links only (iCub's upper arm and forearm
+    across the elbow's link) are adjacent. Checked against the URDF's own link tree."""
+    r = load_robot(name)
+    sc = SelfCollision(r, use_srdf=False)
+    body, bparent, shaped = _urdf_bodies(r.urdf_path)
+
+    def chain_up(b):
+        out = [b]
+        while out[-1] in bparent:
+            out.append(bparent[out[-1]])
+        return out
+
+    def adjacent(a, b):
+        for lo, hi in ((a, b), (b, a)):
+            up = chain_up(lo)
+            if hi in up:
+                return not any(x in shaped for x in up[1:up.index(hi)])
+        return False
+
+    m, g = r.model, r.geometry_model
+    link = {go.name: body(m.frames[go.parentFrame].name) for go in g.geometryObjects}
+    active = {frozenset(p) for p in sc.pairs()}
+    touching = {frozenset((a, b)) for a, b, _ in sc.standing_touching}
+    n_adj = 0
+    for i in range(g.ngeoms):
+        for k in range(i):
+            pair = frozenset((g.geometryObjects[i].name, g.geometryObjects[k].name))
+            la, lb = link[g.geometryObjects[i].name], link[g.geometryObjects[k].name]
+            if la == lb or adjacent(la, lb):
+                n_adj += 1
+                assert pair not in active, sorted(pair)
+            else:  # checked, unless it touches at standing
+                assert (pair in active) != (pair in touching), sorted(pair)
+    same_joint = g.ngeoms * (g.ngeoms - 1) // 2 - sc.counts.total
+    assert n_adj == same_joint + sc.counts.adjacent_removed
+    if name == "icub":
+        assert adjacent(link["l_upper_arm_0"], link["l_forearm_0"])
+
+
 def test_standing_min_distance_positive(checker):
     d, pair = checker.min_distance(checker.robot.standing_q())
     print(f"\n{checker.robot.name}: standing min distance {d * 1e3:.2f} mm between {pair}")

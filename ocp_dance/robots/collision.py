@@ -9,8 +9,12 @@
 The checked pairs are all pairs of the robot's collision geometries, minus
 
 1. the pairs the robot's SRDF disables (``<disable_collisions>``), when it has one;
-2. the pairs of geometries on the same joint or on a parent/child pair of joints
-   (adjacent links touch by design);
+2. the pairs of adjacent links (they touch by design): geometries on the same joint, or on
+   two joints of which one is the other's nearest ancestor that carries geometry. Joints whose
+   bodies carry no collision geometry are looked through, as MoveIt's setup assistant does:
+   the links of a shoulder or a waist built from several joints with coincident axes
+   (iCub's upper arm and forearm across the elbow's geometry-less link; G1's pelvis and torso
+   across the waist's yaw and roll links) are adjacent;
 3. the pairs already touching or penetrating (distance <= ``touch_tol``) in the standing
    posture ``robot.standing_q()``: they would flag every motion (the meshes overlap by
    design, e.g. a hip cover over the pelvis); :meth:`SelfCollision.describe` reports them as
@@ -39,7 +43,8 @@ class PairCounts:
         total: pairs of ``addAllCollisionPairs`` (all pairs of geometries on different joints:
             Pinocchio already skips pairs on the same joint).
         srdf_removed: pairs disabled by the SRDF (0 without SRDF).
-        adjacent_removed: pairs on the same joint or on parent/child joints (after the SRDF).
+        adjacent_removed: pairs of adjacent links (after the SRDF): on the same joint, or on a
+            joint and its nearest ancestor joint that carries geometry (:func:`geometric_parents`).
         standing_removed: pairs touching/penetrating in the standing posture (after the above).
         active: pairs left, checked by :meth:`SelfCollision.distances`.
     """
@@ -65,6 +70,19 @@ def _to_convex_hulls(geom: pin.GeometryModel) -> None:
         if isinstance(g, coal.BVHModelBase):
             g.buildConvexHull(True, "Qt")
             go.geometry = g.convex
+
+
+def geometric_parents(model: pin.Model, geom: pin.GeometryModel) -> list[int]:
+    """Per joint of ``model``, its nearest ancestor joint that carries a geometry of ``geom``
+    (0, the universe, when none does): the parent in the tree of the links that have a shape."""
+    carries = {go.parentJoint for go in geom.geometryObjects}
+    out = [0] * model.njoints
+    for j in range(1, model.njoints):
+        p = model.parents[j]
+        while p > 0 and p not in carries:
+            p = model.parents[p]
+        out[j] = p
+    return out
 
 
 @dataclass
@@ -106,13 +124,14 @@ class SelfCollision:
             pin.removeCollisionPairs(model, geom, str(self.robot.srdf_path))
             srdf_removed = total - len(geom.collisionPairs)
 
-        # adjacent links: same joint or parent/child joints
+        # adjacent links: the same joint, or a joint and its nearest geometry-carrying ancestor
+        parent = geometric_parents(model, geom)
         n_before = len(geom.collisionPairs)
         keep = []
         for cp in geom.collisionPairs:
             ja = geom.geometryObjects[cp.first].parentJoint
             jb = geom.geometryObjects[cp.second].parentJoint
-            if ja == jb or model.parents[ja] == jb or model.parents[jb] == ja:
+            if ja == jb or parent[ja] == jb or parent[jb] == ja:
                 continue
             keep.append(cp)
         self._set_pairs(geom, keep)
@@ -244,4 +263,4 @@ class Nearest:
         return best, arg
 
 
-__all__ = ["Nearest", "PairCounts", "SelfCollision"]
+__all__ = ["Nearest", "PairCounts", "SelfCollision", "geometric_parents"]
