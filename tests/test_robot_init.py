@@ -112,3 +112,32 @@ def test_robots_lists_a_toml_it_is_given():
     p = _cli("robots", CONFIG_DIR / "g1.toml")
     assert p.returncode == 0
     assert p.stdout.count("g1 ") >= 2 and "icub" in p.stdout and "talos" in p.stdout
+
+
+def test_sole_speed_limit_puts_the_limiting_joint_at_its_limit():
+    """The vertical sole speed the leg's velocity limits allow (v_v's cap in the draft), checked
+    with Pinocchio's forward kinematics of velocity: at those joint rates the sole moves straight
+    up at that speed, without turning, and the limiting joint runs at its limit; a joint made 10x
+    slower lowers the speed 10x when it is the one that sets it."""
+    from ocp_dance.robots.draft import sole_speed_limit
+
+    r = load_robot("g1")
+    q = r.standing_q()
+    m, d = r.model, r.model.createData()
+    v, joint = sole_speed_limit(r, q, "left")
+    iv = [m.joints[m.getJointId(j)].idx_v for j in r.leg_joints["left"]]
+    J = pin.computeFrameJacobian(m, d, q, r.sole_frame_ids[0], pin.LOCAL_WORLD_ALIGNED)
+    qd = np.zeros(m.nv)
+    qd[iv] = np.linalg.solve(J[:, iv], [0, 0, v, 0, 0, 0])
+    pin.forwardKinematics(m, d, q, qd)
+    tw = pin.getFrameVelocity(m, d, r.sole_frame_ids[0], pin.LOCAL_WORLD_ALIGNED)
+    assert np.allclose(tw.linear, [0, 0, v], atol=1e-9) and np.allclose(tw.angular, 0, atol=1e-9)
+    ratio = np.abs(qd[iv]) / m.velocityLimit[iv]
+    assert ratio.max() == pytest.approx(1.0) and r.leg_joints["left"][int(np.argmax(ratio))] == joint
+    k = m.joints[m.getJointId(joint)].idx_v
+    m.velocityLimit[k] /= 10
+    try:
+        v2, joint2 = sole_speed_limit(r, q, "left")
+    finally:
+        m.velocityLimit[k] *= 10
+    assert joint2 == joint and v2 == pytest.approx(v / 10)

@@ -10,8 +10,13 @@
    (:func:`ocp_dance.robots.feasible.height_ranges`: inside every joint limit with the knee
    margin ``theta_s``, and single support at or below :data:`EFFORT_FRACTION` of the legs' effort
    limits) with :data:`HEIGHT_MARGIN` to spare when the rule falls outside;
-3. the paper's other execution parameters (Table 2), the swing height scaled by leg length, the
-   others HRP-2's with the reason in a comment;
+3. the paper's other execution parameters (Table 2) scaled from HRP-2 by dynamic similarity
+   (equal Froude number): the heights ``h_s h_h h_v`` by leg length, the landing speed ``v_v``
+   and the balance time ``t_p`` by its square root, then ``v_v`` capped by the legs' velocity
+   limits (:func:`sole_speed_limit`: the vertical sole speed the leg joints allow at the standing
+   pose, of which :data:`SPEED_FRACTION` is left for landing); the shortest swing those limits
+   allow is said; ``t_z``, ``theta_s`` and ``dt`` are HRP-2's (controller timing, an angle, the
+   output step), each with the reason in a comment;
 4. self-collision: the pairs always in contact over a sweep of leg motions (not only at standing)
    are disabled in an SRDF written beside the TOML, the pairs between the two legs never (a given
    SRDF that disables them is copied without those entries).
@@ -39,6 +44,11 @@ HRP2_EXTENDED_WAIST_M = 0.71
 HRP2_H_W_M = 0.61
 HRP2 = {"h_s": 0.05, "h_h": 0.006, "h_v": 0.005, "v_v": 0.13, "t_z": 0.025, "t_p": 0.4, "theta_s_deg": 6.0,
         "dt": 0.005}
+#: the fraction of the legs' vertical sole speed limit (:func:`sole_speed_limit`) a landing at
+#: v_v may use; the rest is left to the other motions of the leg
+SPEED_FRACTION = 0.5
+#: the peak speed of a minimum-jerk move over a distance d in a time T is this times d / T
+MIN_JERK_PEAK = 1.875
 #: static single support may use this fraction of a leg joint's effort limit; the rest is left to
 #: the motion's accelerations
 EFFORT_FRACTION = 0.8
@@ -174,6 +184,25 @@ def _render(name: str, urdf_key: str, srdf_key: str | None, st, ex: dict[str, fl
     return "\n".join(L) + "\n"
 
 
+def sole_speed_limit(robot, q: np.ndarray, side: str = "left") -> tuple[float, str]:
+    """The largest vertical speed [m/s] of the ``side`` sole relative to the root, at
+    configuration ``q``, that the leg's joint velocity limits allow, and the joint that sets it:
+    the leg joint rates of a unit vertical sole velocity (orientation held) are
+    ``J_leg^-1 e_z`` (``J_leg`` the sole frame's 6 x 6 Jacobian on that leg's joints, world
+    axes), and the speed is ``min_j v_max_j / |qdot_j|``."""
+    model, data = robot.model, robot.model.createData()
+    i = ("left", "right").index(side)
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    J = pin.getFrameJacobian(model, data, robot.sole_frame_ids[i], pin.LOCAL_WORLD_ALIGNED)
+    iv = [model.joints[model.getJointId(j)].idx_v for j in robot.leg_joints[side]]
+    qd = np.linalg.lstsq(J[:, iv], np.array([0.0, 0, 1, 0, 0, 0]), rcond=None)[0]
+    vmax = np.asarray(model.velocityLimit)[iv]
+    ratio = vmax / np.maximum(np.abs(qd), 1e-12)
+    k = int(np.argmin(ratio))
+    return float(ratio[k]), robot.leg_joints[side][k]
+
+
 def _execution(robot, hr, notes: list[str], undecided: list[str]) -> tuple[dict[str, float], dict[str, str]]:
     """The execution parameters (module docstring) and a comment for each."""
     model, data = robot.model, robot.model.createData()
@@ -215,6 +244,7 @@ def _execution(robot, hr, notes: list[str], undecided: list[str]) -> tuple[dict[
     s = hr.at(h_w)
     bend = math.degrees(s.bend)
     L = robot.leg_length
+    lr = L / HRP2_EXTENDED_WAIST_M  # leg length ratio to HRP-2
     why = {
         "h_w": (f"h_w [m] GUESS: HRP-2's ratio {HRP2_H_W_M} / {HRP2_EXTENDED_WAIST_M} = "
                 f"{HRP2_H_W_M / HRP2_EXTENDED_WAIST_M:.2f} applied to the leg part of the waist height: extended legs "
@@ -228,30 +258,49 @@ def _execution(robot, hr, notes: list[str], undecided: list[str]) -> tuple[dict[
                 + (f", single support uses {s.effort_ratio:.0%} of {s.effort_joint[0]}'s {s.effort_joint[2]:.0f} N m."
                    if s.effort_ratio is not None else ".")),
         "h_s": (f"h_s [m]: default swing-foot height, HRP-2's {HRP2['h_s']} scaled by leg length: "
-                f"{HRP2['h_s']} * {L:.3f} / {HRP2_EXTENDED_WAIST_M} = {HRP2['h_s'] * L / HRP2_EXTENDED_WAIST_M:.4f}."),
-        "h_h": "h_h, h_v [m], v_v [m/s]: landing impact reduction, set on HRP-2 from floor contact behaviour (sole "
-               "rubber, servo stiffness), not body size: HRP-2's values, to be revisited with the MuJoCo execution "
-               "check.",
-        "h_v": "h_v [m]: see h_h.",
-        "v_v": "v_v [m/s]: see h_h.",
-        "t_z": "t_z [s]: ZMP hold at support changes; controller timing, not body size: HRP-2's value.",
-        "t_p": "t_p [s]: shortest STAND that recentres the ZMP; controller timing: HRP-2's value.",
+                f"{HRP2['h_s']} * {L:.3f} / {HRP2_EXTENDED_WAIST_M} = {HRP2['h_s'] * lr:.4f}."),
+        "h_h": (f"h_h, h_v [m], v_v [m/s]: landing impact reduction (§6.5), HRP-2's {HRP2['h_h']}, {HRP2['h_v']} "
+                f"m and {HRP2['v_v']} m/s scaled by dynamic similarity (equal Froude number v^2 / (g L)): heights by "
+                f"the leg length ratio {lr:.3f}, speeds by its square root {math.sqrt(lr):.3f}. Sole rubber and "
+                "servo stiffness also set them on a real robot: revisit with the MuJoCo execution check. "
+                f"h_h = {HRP2['h_h']} * {lr:.3f} = {HRP2['h_h'] * lr:.4f}."),
+        "h_v": f"h_v [m]: see h_h: {HRP2['h_v']} * {lr:.3f} = {HRP2['h_v'] * lr:.4f}.",
+        "v_v": None,  # below, with the speed limits
+        "t_z": "t_z [s]: ZMP hold at support changes; controller timing (5 steps of 5 ms), not body size: HRP-2's value.",
+        "t_p": (f"t_p [s]: shortest STAND that recentres the ZMP, a balance time: HRP-2's {HRP2['t_p']} s scaled by the "
+                f"square root of the leg length ratio (the pendulum time sqrt(z / g)): {HRP2['t_p']} * "
+                f"{math.sqrt(lr):.3f} = {HRP2['t_p'] * math.sqrt(lr):.3f}."),
         "theta_s_deg": "theta_s [deg]: knee margin from the singular straight knee; an angle, size-independent.",
         "dt": "dt [s]: generation step = the Motion output step (5 ms contract).",
     }
     ex = dict(HRP2)
     ex["h_w"] = h_w
-    ex["h_s"] = round(HRP2["h_s"] * L / HRP2_EXTENDED_WAIST_M, 3)
+    ex["h_s"] = round(HRP2["h_s"] * lr, 3)
+    ex["h_h"] = round(HRP2["h_h"] * lr, 4)
+    ex["h_v"] = round(HRP2["h_v"] * lr, 4)
+    ex["t_p"] = round(HRP2["t_p"] * math.sqrt(lr), 2)
+    v_froude = HRP2["v_v"] * math.sqrt(lr)
+    v_leg, v_joint = min(sole_speed_limit(robot, s.q, side) for side in ("left", "right"))
+    v_v = min(v_froude, SPEED_FRACTION * v_leg)
+    ex["v_v"] = round(v_v, 3)
+    t_swing = 2 * MIN_JERK_PEAK * ex["h_s"] / v_leg  # up h_s and down again, each a minimum-jerk move
+    why["v_v"] = (f"v_v [m/s]: see h_h: {HRP2['v_v']} * {math.sqrt(lr):.3f} = {v_froude:.4f}"
+                  + (f"; the legs' velocity limits allow a vertical sole speed of {v_leg:.2f} m/s at the standing pose "
+                     f"({v_joint} sets it), of which {SPEED_FRACTION:.0%} may go to landing"
+                     + (f": capped at {v_v:.4f}." if v_v < v_froude else ", more than v_v.")
+                     + f" A swing up to h_s and back takes at least {t_swing:.2f} s at those limits (minimum-jerk "
+                     "moves); quicker steps will show as velocity faults."))
     vmax = np.asarray(robot.v_max)
     legv = np.array([robot.model.joints[robot.model.getJointId(j)].idx_v - 6 for s_ in ("left", "right")
                      for j in robot.leg_joints[s_]])
     if len(set(np.round(vmax, 6))) == 1:
         notes.append(f"every joint's URDF velocity limit is {vmax[0]:g} rad/s: a placeholder, probably; the "
-                     "evaluator's velocity ratios are only as good as these limits")
+                     "evaluator's velocity ratios and v_v's speed cap are only as good as these limits")
     slow = [(robot.actuated_joints[i], vmax[i]) for i in legv if vmax[i] < 2.0]
     if slow:
         notes.append("slow leg joints (URDF velocity limits): " + ", ".join(f"{n} {v:.2f} rad/s" for n, v in slow)
-                     + "; steps quicker than they allow will show as velocity faults")
+                     + f"; a swing up to h_s and back takes at least {t_swing:.2f} s; steps quicker than that will "
+                     "show as velocity faults")
     notes.append(f"h_w {h_w:.3f} m: " + why["h_w"].split("GUESS: ", 1)[1])
     return ex, why
 
