@@ -618,19 +618,27 @@ def test_roots_and_geometry_the_loader_cannot_use_are_one_line(tmp_path, kwargs,
 
 def test_h_w_where_single_support_needs_the_least(tmp_path):
     """No height inside the joint limits keeps single support within the effort fraction (Romeo's
-    38 N m knees): h_w goes where it needs the least, inside the limits, and that is undecided."""
+    38 N m knees): h_w goes where it needs the least, inside the limits; within the effort limits
+    there that is a note (decided, with less margin), beyond them it is undecided."""
     from ocp_dance.robots.draft import _execution
     from ocp_dance.robots.feasible import height_ranges
 
     _, robot = _loaded(_humanoid(tmp_path / "box.urdf"), tmp_path)
-    hr = height_ranges(robot, effort_fraction=0.01)
-    assert hr.limits is not None and hr.effort is None
-    notes, undecided = [], []
-    ex, _ = _execution(robot, hr, notes, undecided)
-    lo, hi = hr.limits
-    assert lo < ex["h_w"] < hi and len(undecided) == 1 and "where it needs the least" in undecided[0]
-    inside = [s for s in hr.samples if lo + 0.01 <= s.h <= hi - 0.01]
-    assert hr.at(ex["h_w"]).effort_ratio <= min(s.effort_ratio for s in inside) + 0.01
+    for scale in (1.0, None):
+        if scale is None:  # effort limits lowered until single support exceeds them at every height
+            scale = 0.9 * min(s.effort_ratio for s in hr.samples if s.effort_ratio is not None)
+            robot.model.effortLimit[:] *= scale
+        hr = height_ranges(robot, effort_fraction=0.01)
+        assert hr.limits is not None and hr.effort is None
+        notes, undecided = [], []
+        ex, _ = _execution(robot, hr, notes, undecided)
+        lo, hi = hr.limits
+        at = hr.at(ex["h_w"])
+        said = undecided if at.effort_ratio > 1.0 else [n for n in notes if n.startswith("execution.h_w")]
+        assert lo < ex["h_w"] < hi and len(said) == 1 and "where it needs the least" in said[0]
+        assert (len(undecided) == 1) == (scale != 1.0), (scale, at.effort_ratio)
+        inside = [s for s in hr.samples if lo + 0.01 <= s.h <= hi - 0.01]
+        assert at.effort_ratio <= min(s.effort_ratio for s in inside) + 0.01
 
 
 def test_a_urdf_pinocchio_cannot_read_is_one_line(tmp_path):

@@ -226,12 +226,17 @@ def _execution(robot, hr, notes: list[str], undecided: list[str]) -> tuple[dict[
             a, b = hr.limits[0] + HEIGHT_MARGIN, hr.limits[1] - HEIGHT_MARGIN
             h_w = math.floor(1e3 * (min(max(least.h, a), b) if a <= b else (a + b) / 2)) / 1e3
         at = hr.at(h_w)
-        undecided.append(f"execution.h_w: single support exceeds {EFFORT_FRACTION:.0%} of the effort limit at every "
+        # within the effort limits there, only not with the margin: a decision, said; beyond them: undecided
+        within = least is not None and at.effort_ratio is not None and at.effort_ratio <= 1.0
+        (notes if within else undecided).append(
+                         f"execution.h_w: single support exceeds {EFFORT_FRACTION:.0%} of the effort limit at every "
                          f"height of [{hr.limits[0]:.3f}, {hr.limits[1]:.3f}] m"
                          + (f" ({hr.effort_joint[0]}: {hr.effort_joint[1]:.1f} of {hr.effort_joint[2]:.1f} N m)"
                             if hr.effort_joint else "")
                          + (f"; put at {h_w:.3f} m, where it needs the least ({at.effort_ratio:.0%} of "
-                            f"{at.effort_joint[0]}'s {at.effort_joint[2]:.1f} N m); check the URDF's effort limits"
+                            f"{at.effort_joint[0]}'s {at.effort_joint[2]:.1f} N m)"
+                            + ("; inside the limits, with less margin than the motion's accelerations may need: "
+                               "watch the torque ratios of `compare`" if within else "; check the URDF's effort limits")
                             if least is not None else ""))
         if least is not None:
             moved = (f" Single support exceeds {EFFORT_FRACTION:.0%} of an effort limit at every height the joint "
