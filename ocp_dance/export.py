@@ -4,11 +4,13 @@ Three formats, each resampled to ``fps`` frames per second from the Motion's own
 (:func:`resample`): the root position linearly, the root orientation by spherical linear
 interpolation (``scipy.spatial.transform.Slerp``, quaternions kept in one hemisphere along the
 motion), the joint angles linearly; frame times ``t0 + i / fps`` up to the Motion's end. At a
-Motion sample the frame is that sample (to rounding). Quaternions are ``(x, y, z, w)``, the
-root is Pinocchio's free-flyer (the root body's origin in the world, the world <- root
-rotation of the URDF's own root link: for a robot whose TOML turns the root, ``root_yaw_deg``,
-the turn is undone, so the rows replay on the unmodified URDF); joints are in the robot's actuated order (``robot.actuated_joints``, the Motion's
-``joint_names``, which is also the MuJoCo model's actuator order).
+Motion sample the frame is that sample (to rounding). Quaternions are ``(x, y, z, w)``; the
+root is the URDF's own root link (its frame's origin in the world and the world <- root link
+rotation), so the rows replay on the unmodified URDF: for a robot whose TOML turns the root
+(``root_yaw_deg``) the turn is undone, for one it re-roots (``root_link``) the URDF root link's
+pose is computed by forward kinematics. Joints are in the robot's actuated order
+(``robot.actuated_joints``, the Motion's ``joint_names``, which is also the MuJoCo model's
+actuator order).
 
 * ``csv``: one row per frame, no header: root position (x y z) [m], root orientation (x y z w),
   then the joint angles [rad]: the layout of the humanoid motion-tracking community's
@@ -38,6 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 from .errors import InputError
 
@@ -190,6 +193,40 @@ def _urdf_root_rot(rot: np.ndarray, root_yaw: float) -> np.ndarray:
     return (Rotation.from_quat(rot) * Rotation.from_euler("z", -root_yaw)).as_quat()
 
 
+def _urdf_root(robot, r: "Resampled") -> tuple[np.ndarray, np.ndarray]:
+    """((n, 3), (n, 4) xyzw) world <- the URDF's own root link at each frame: the robot's root
+    turned back by ``root_yaw``, or, for a robot the loader re-rooted (``root_link``), the
+    forward kinematics of the frame it fixed at the URDF's root link
+    (:data:`ocp_dance.robots.reroot.URDF_ROOT_FRAME`)."""
+    if robot.root_link is None:
+        return r.root_pos, _urdf_root_rot(r.root_rot, robot.root_yaw)
+    from .robots.reroot import URDF_ROOT_FRAME
+
+    model, data = robot.model, robot.model.createData()
+    fid = model.getFrameId(URDF_ROOT_FRAME)
+    pos, rot = np.empty_like(r.root_pos), np.empty_like(r.root_rot)
+    for i, q in enumerate(_configurations(robot, r)):
+        pin.forwardKinematics(model, data, q)
+        M = pin.updateFramePlacement(model, data, fid)
+        pos[i], rot[i] = M.translation, pin.Quaternion(M.rotation).coeffs()
+    return pos, rot
+
+
+def _configurations(robot, r: "Resampled") -> np.ndarray:
+    """(n, nq) Pinocchio configurations of the resampled frames."""
+    Qn = np.empty((len(r.t), robot.nq))
+    cols = _joint_columns(robot)
+    for i in range(len(r.t)):
+        q = Qn[i]
+        q[:3], q[3:7] = r.root_pos[i], r.root_rot[i]
+        for c, (_, iq, nq, _) in enumerate(cols):
+            if nq == 1:
+                q[iq] = r.dof_pos[i, c]
+            else:
+                q[iq], q[iq + 1] = math.cos(r.dof_pos[i, c]), math.sin(r.dof_pos[i, c])
+    return Qn
+
+
 def export(motion, robot, fmt: str, out: str | Path, fps: float = 30.0, motion_path: str | Path | None = None) -> list[Path]:
     """Write ``motion`` (of ``robot``) in format ``fmt`` (one of :data:`FORMATS`) to ``out``;
     returns the files written (each written to a temporary name, then moved into place).
@@ -208,9 +245,9 @@ def export(motion, robot, fmt: str, out: str | Path, fps: float = 30.0, motion_p
     out.parent.mkdir(parents=True, exist_ok=True)
     r = resample(motion, robot, fps)
     src = _source(motion, motion_path)
-    urdf_rot = _urdf_root_rot(r.root_rot, robot.root_yaw)  # the URDF's own root frame, for other tools
+    urdf_pos, urdf_rot = _urdf_root(robot, r)  # the URDF's own root link, for other tools
     if fmt == "csv":
-        rows = np.column_stack([r.root_pos, urdf_rot, r.dof_pos])
+        rows = np.column_stack([urdf_pos, urdf_rot, r.dof_pos])
         side = out.with_name(out.name + ".json")
         meta = {"format": CSV_FORMAT, "robot": robot.name, "urdf": motion.urdf, "fps": r.fps, "n_frames": len(r.t),
                 "t0_s": float(r.t[0]),
@@ -221,7 +258,7 @@ def export(motion, robot, fmt: str, out: str | Path, fps: float = 30.0, motion_p
         write_atomic(side, lambda p: p.write_text(json.dumps(meta, indent=1) + "\n"))
         return [out, side]
     if fmt == "npz":
-        arrays = dict(fps=np.asarray(r.fps), root_pos=r.root_pos, root_rot=urdf_rot, dof_pos=r.dof_pos,
+        arrays = dict(fps=np.asarray(r.fps), root_pos=urdf_pos, root_rot=urdf_rot, dof_pos=r.dof_pos,
                       dof_vel=r.dof_vel, joint_names=np.asarray(r.joint_names, dtype=str), contact=r.contact,
                       robot=np.asarray(robot.name), source=np.asarray(json.dumps(src)))
         if r.contact_wrench is not None:
@@ -234,16 +271,7 @@ def export(motion, robot, fmt: str, out: str | Path, fps: float = 30.0, motion_p
 
     sim = build_model(robot)
     xml = sim.spec.to_xml()
-    Qn = np.empty((len(r.t), robot.nq))
-    for i in range(len(r.t)):
-        q = np.empty(robot.nq)
-        q[:3], q[3:7] = r.root_pos[i], r.root_rot[i]
-        for c, (_, iq, nq, _) in enumerate(_joint_columns(robot)):
-            if nq == 1:
-                q[iq] = r.dof_pos[i, c]
-            else:
-                q[iq], q[iq + 1] = math.cos(r.dof_pos[i, c]), math.sin(r.dof_pos[i, c])
-        Qn[i] = q
+    Qn = _configurations(robot, r)
     qpos = np.array([qpos_from_pinocchio(sim, robot, q) for q in Qn])
     traj = out.with_name(out.name + ".qpos.npz")
     write_atomic(out, lambda p: p.write_text(xml))

@@ -27,6 +27,7 @@ printed. The draft is loaded back before it is returned: a file that does not lo
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import xml.etree.ElementTree as ET
@@ -121,12 +122,16 @@ def _comment(lines: list[str], text: str, width: int = 96) -> None:
 
 
 def _render(name: str, urdf_key: str, srdf_key: str | None, st, ex: dict[str, float], why: dict[str, str],
-            guesses: list[str], rotor: bool = False) -> str:
+            guesses: list[str], rotor: bool = False, root_link: tuple[str, str] | None = None) -> str:
     L: list[str] = [f"# {name}: drafted by `ocp-dance robot init` from its URDF; check it with `ocp-dance robot check`.",
                     "# Units: m, s, rad (theta_s_deg in degrees). Frames: world z up, floor z = 0. Lines marked",
                     "# GUESS are the draft's own choices: look at them first.", ""]
     L.append(f"name = {_toml_value(name)}")
     L.append(f"urdf = {_toml_value(urdf_key)}")
+    if root_link:
+        _comment(L, f"GUESS: {root_link[1]}: the loader re-roots the URDF at this link (the same robot, its "
+                    "joint angles unchanged; exports give the pose of the URDF's own root link).")
+        L.append(f"root_link = {_toml_value(root_link[0])}")
     if st.heading:
         L.append("# GUESS: the URDF's root frame does not face forward (the knees flex toward its "
                  f"{math.degrees(st.heading):+.0f} deg");
@@ -390,7 +395,7 @@ def draft_robot(urdf: str | Path, out: str | Path, srdf: str | Path | None = Non
         InputError: a URDF or SRDF that cannot be read, a model that is not a biped humanoid (no
             two feet, legs that are not six one-dof joints), or a draft that does not load.
     """
-    from .draft_structure import draft_structure
+    from .draft_structure import RerootNeeded, draft_structure
     from .feasible import height_ranges
     from .registry import RobotConfigError, _build, build_collision_model, urdf_model
 
@@ -400,24 +405,36 @@ def draft_robot(urdf: str | Path, out: str | Path, srdf: str | Path | None = Non
     srdf_p = Path(srdf) if srdf else None
     if srdf_p is not None and not srdf_p.is_file():
         raise InputError(srdf_p, "", "no such SRDF file")
+    def structure(root_link: str | None):
+        try:
+            model, continuous = urdf_model(urdf, root_link)
+        except Exception as e:  # noqa: BLE001 - Pinocchio raises bare RuntimeError/ValueError
+            raise InputError(urdf, "", f"Pinocchio cannot load it: {str(e).splitlines()[0]}") from None
+        try:
+            gm = build_collision_model(model, urdf, root_link=root_link)
+        except ValueError as e:
+            raise InputError(urdf, "", f"{e}; robot init finds the feet and measures the soles on the collision "
+                                       "geometry") from None
+        return draft_structure(model, gm, srdf_p), continuous
+
+    reroot = None  # (link, why): the legs do not start at the URDF's root link
     try:
-        model, continuous = urdf_model(urdf)
-    except Exception as e:  # noqa: BLE001 - Pinocchio raises bare RuntimeError/ValueError
-        raise InputError(urdf, "", f"Pinocchio cannot load it: {str(e).splitlines()[0]}") from None
-    try:
-        gm = build_collision_model(model, urdf)
+        try:
+            st, continuous = structure(None)
+        except RerootNeeded as e:
+            reroot = (e.link, str(e).split(": make ", 1)[0])
+            st, continuous = structure(e.link)
     except ValueError as e:
-        raise InputError(urdf, "", f"{e}; robot init finds the feet and measures the soles on the collision "
-                                   "geometry") from None
-    try:
-        st = draft_structure(model, gm, srdf_p)
-    except ValueError as e:
-        raise InputError(urdf, "", str(e)) from None
+        raise InputError(urdf, "", str(e) + (f" (with the URDF re-rooted at {reroot[0]})" if reroot else "")) from None
     name = name or _robot_name(urdf)
     urdf_key = _urdf_key(urdf, out)
     undecided, notes = list(st.undecided), list(continuous)
     guesses = list(st.notes)
+    if reroot:
+        guesses.insert(0, f"root_link = {reroot[0]}: {reroot[1]}; the loader re-roots the URDF there (the same links "
+                          "and joint angles; exports give the URDF's own root link)")
     srdf_key = _urdf_key(srdf_p, out) if srdf_p else None
+    render = functools.partial(_render, root_link=reroot)
     # a first file with a provisional height below any leg: the robot's own quantities come from it
     ex0 = dict(HRP2, h_w=0.01)
     why0 = {k: k for k in ex0}
@@ -425,16 +442,16 @@ def draft_robot(urdf: str | Path, out: str | Path, srdf: str | Path | None = Non
     if not rotor:
         notes.append("armature: no <rotor_params> in an SRDF: every joint gets the default 0.01 kg m^2 (a guess: "
                      "put the motors' reflected rotor inertias in [actuators.armature] when known)")
-    text = _render(name, urdf_key, srdf_key, st, ex0, why0, guesses, rotor)
+    text = render(name, urdf_key, srdf_key, st, ex0, why0, guesses, rotor)
     try:
         robot = _build(out, text)
         hr = height_ranges(robot, EFFORT_FRACTION)
         ex, why = _execution(robot, hr, notes, undecided)
-        robot = _build(out, _render(name, urdf_key, srdf_key, st, ex, why, guesses, rotor))
+        robot = _build(out, render(name, urdf_key, srdf_key, st, ex, why, guesses, rotor))
         srdf_text = _collision_srdf(robot, srdf_p, notes, undecided)
         if srdf_text is not None:
             srdf_key = out.with_suffix(".srdf").name
-        text = _render(name, urdf_key, srdf_key, st, ex, why, guesses, rotor)
+        text = render(name, urdf_key, srdf_key, st, ex, why, guesses, rotor)
     except RobotConfigError as e:
         raise InputError(urdf, "", f"the drafted robot file does not load: {e}") from None
     return Draft(toml=text, srdf=srdf_text, name=name, undecided=undecided, notes=notes + guesses)

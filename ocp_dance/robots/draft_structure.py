@@ -249,6 +249,15 @@ def _lowest_points(model: pin.Model, geom_model: pin.GeometryModel, data: pin.Da
     return low
 
 
+class RerootNeeded(ValueError):
+    """The legs do not start at the URDF's root link; ``link`` is the link to root it at (the
+    robot TOML's ``root_link``: :mod:`ocp_dance.robots.reroot`)."""
+
+    def __init__(self, message: str, link: str):
+        super().__init__(message)
+        self.link = link
+
+
 def _link_name(model: pin.Model, j: int) -> str:
     """Name of the link carried by joint ``j`` (its BODY frame right after the joint frame)."""
     for f in model.frames:
@@ -802,13 +811,13 @@ def _find_legs(kin: _Kinematics, low: dict[int, float], notes: list[str]) -> _Le
     if shared:
         below = {sgn: [j for j in chain[sgn] if j not in shared] for sgn in (1, -1)}
         legs = all(len(b) == 6 and all(model.joints[j].nq == 1 for j in b) for b in below.values())
-        raise ValueError(f"the lowest bodies on the two sides ({_link_name(model, foot[1])}, "
+        raise (RerootNeeded if legs else ValueError)(f"the lowest bodies on the two sides ({_link_name(model, foot[1])}, "
                          f"{_link_name(model, foot[-1])}) hang from the root through shared joints "
                          f"({', '.join(names[j] for j in shared)}): "
                          + (f"the robot loader needs each leg's 6 joints to start at the root link; the legs branch at "
                             f"{_link_name(model, shared[-1])}: make it the URDF's root link" if legs else
                             f"they are not two legs ({len(below[1])} and {len(below[-1])} joints below them; a leg is 6 "
-                            f"one-dof joints from the root link)"))
+                            f"one-dof joints from the root link)"), *([_link_name(model, shared[-1])] if legs else []))
     for sgn in (1, -1):
         one = [j for j in chain[sgn] if model.joints[j].nq == 1 and model.joints[j].nv == 1]
         if len(chain[sgn]) > 6 and len(one) == len(chain[sgn]):
@@ -823,12 +832,15 @@ def _find_legs(kin: _Kinematics, low: dict[int, float], notes: list[str]) -> _Le
     hip = min(float(kin.data.oMi[chain[sgn][0]].translation[2]) for sgn in (1, -1))
     sole = min(low[foot[sgn]] for sgn in (1, -1))
     if hip - sole > 0.0 and 0.0 < hip - ROOT_BELOW * (hip - sole):
-        pelvis = [f.name for f in model.frames if f.type == pin.FrameType.BODY and f.parentJoint == 1
-                  and abs(f.placement.translation[2] - hip) < ROOT_BELOW * (hip - sole)]
-        raise ValueError(f"the URDF's root link {_link_name(model, 1)} lies {hip:.3f} m below the hips, "
+        near = sorted((abs(f.placement.translation[2] - hip), f.name) for f in model.frames
+                      if f.type == pin.FrameType.BODY and f.parentJoint == 1
+                      and abs(f.placement.translation[2] - hip) < ROOT_BELOW * (hip - sole))
+        pelvis = [n for _, n in near]
+        raise (RerootNeeded if pelvis else ValueError)(f"the URDF's root link {_link_name(model, 1)} lies {hip:.3f} m below the hips, "
                          f"{-sole:.3f} m above the soles: the robot loader stands the robot by its root link (h_w is "
                          f"its height); make the link the legs hang from the URDF's root link"
-                         + (f" ({', '.join(pelvis)} is on the root body near the hips)" if pelvis else ""))
+                         + (f" ({', '.join(pelvis)} is on the root body near the hips)" if pelvis else ""),
+                         *(pelvis[:1]))
     for sgn in (1, -1):
         knee[sgn], ankle[sgn] = _knee_ankle(kin, chain[sgn], where[sgn])
     return _Legs(foot, chain, knee, ankle, low)
@@ -1049,4 +1061,4 @@ def _standing(model: pin.Model, upper: list[int], drive: dict[str, dict], notes:
     return pose
 
 
-__all__ = ["Structure", "draft_structure"]
+__all__ = ["RerootNeeded", "Structure", "draft_structure"]

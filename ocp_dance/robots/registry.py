@@ -235,6 +235,9 @@ class Robot:
     #: [rad] the URDF root frame's turn about z that makes x point where the robot faces
     #: (``root_yaw_deg``; :func:`turn_root` applied it to ``model``)
     root_yaw: float = 0.0
+    #: the URDF link the loader made the root (``root_link``; :mod:`ocp_dance.robots.reroot`), or
+    #: None for the URDF's own root
+    root_link: str | None = None
     #: the robot TOML's text as loaded (what a Motion carries, :func:`robot_spec`)
     toml_text: str = field(default="", repr=False)
     #: what the loader changed in the URDF's model (one line each: :func:`balance_inertias`)
@@ -254,7 +257,8 @@ class Robot:
         """Collision GeometryModel (built on first use: loading the meshes takes ~0.1-1 s)."""
         if self._geometry is None:
             try:
-                self._geometry = build_collision_model(self.model, self.urdf_path, self.root_yaw)
+                self._geometry = build_collision_model(self.model, self.urdf_path, self.root_yaw,
+                                                       root_link=self.root_link)
             except ValueError as e:
                 raise RobotConfigError(self.config_path, "urdf", f"{self.urdf_path}: {e}") from None
         return self._geometry
@@ -476,8 +480,19 @@ def _quiet_urdf_parse(build):
     raise ValueError(why) from None
 
 
-def urdf_model(urdf_path: str | Path) -> tuple[pin.Model, list[str]]:
-    """The Pinocchio model of a URDF with a free-flyer root, each continuous joint made revolute.
+def _urdf_xml(urdf_path: str | Path, root_link: str | None) -> str | None:
+    """The URDF's text re-rooted at ``root_link`` (:func:`ocp_dance.robots.reroot.reroot_urdf`),
+    or None to read the file as it is (``root_link`` None or already the root)."""
+    if root_link is None:
+        return None
+    from .reroot import reroot_urdf, urdf_root_link
+
+    return None if urdf_root_link(urdf_path) == root_link else reroot_urdf(urdf_path, root_link)
+
+
+def urdf_model(urdf_path: str | Path, root_link: str | None = None) -> tuple[pin.Model, list[str]]:
+    """The Pinocchio model of a URDF with a free-flyer root, each continuous joint made revolute;
+    with ``root_link``, of the URDF re-rooted at that link (:mod:`ocp_dance.robots.reroot`).
 
     Pinocchio gives a continuous joint two configuration variables (cos, sin) and one velocity;
     the robot's configuration layout (one value per joint after the root) takes one each, so such
@@ -488,7 +503,11 @@ def urdf_model(urdf_path: str | Path) -> tuple[pin.Model, list[str]]:
     Raises:
         ValueError: (one line) a URDF Pinocchio cannot read, with what its URDF parser said.
     """
-    model = _quiet_urdf_parse(lambda: pin.buildModelFromUrdf(str(urdf_path), pin.JointModelFreeFlyer()))
+    xml = _urdf_xml(urdf_path, root_link)
+    if xml is None:
+        model = _quiet_urdf_parse(lambda: pin.buildModelFromUrdf(str(urdf_path), pin.JointModelFreeFlyer()))
+    else:
+        model = _quiet_urdf_parse(lambda: pin.buildModelFromXML(xml, pin.JointModelFreeFlyer()))
     kinds = {"JointModelRUBX": pin.JointModelRX, "JointModelRUBY": pin.JointModelRY, "JointModelRUBZ": pin.JointModelRZ}
     unbounded = [j for j in range(2, model.njoints) if model.joints[j].nq == 2 and model.joints[j].nv == 1
                  and (model.joints[j].shortname() in kinds or "RevoluteUnbounded" in model.joints[j].shortname())]
@@ -552,14 +571,16 @@ def _adapt_geometry(geom: pin.GeometryModel, root_yaw: float) -> pin.GeometryMod
 
 
 def build_collision_model(model: pin.Model, urdf_path: Path, root_yaw: float = 0.0,
-                          kind: pin.GeometryType = pin.GeometryType.COLLISION) -> pin.GeometryModel:
+                          kind: pin.GeometryType = pin.GeometryType.COLLISION,
+                          root_link: str | None = None) -> pin.GeometryModel:
     """Collision (or ``kind``) GeometryModel of ``urdf_path`` for ``model`` (meshes become coal
     BVHs), with each Collada mesh turned by its declared up axis (:func:`collada_up`) and, for a
     model whose root was turned by ``root_yaw`` [rad] (:func:`turn_root`), the root's geometry
     turned with it. Mesh paths resolve in example-robot-data's folders, then in the URDF's own
     folder and each folder above it, nearest first (a relative ``meshes/x.stl`` beside the URDF;
     ``package://NAME/...`` in the folder holding NAME, wherever the package was unpacked), then
-    in ``ROS_PACKAGE_PATH`` (Pinocchio's own rule).
+    in ``ROS_PACKAGE_PATH`` (Pinocchio's own rule). ``root_link``: the model is of the URDF
+    re-rooted there (:func:`urdf_model`).
 
     Raises:
         ValueError: (one line) a mesh that is not found or cannot be read.
@@ -567,7 +588,11 @@ def build_collision_model(model: pin.Model, urdf_path: Path, root_yaw: float = 0
     here = Path(urdf_path).resolve().parent
     dirs = package_dirs() + [str(d) for d in (here, *here.parents)]
     try:
-        geom = pin.buildGeomFromUrdf(model, str(urdf_path), kind, package_dirs=dirs)
+        xml = _urdf_xml(urdf_path, root_link)
+        if xml is None:
+            geom = pin.buildGeomFromUrdf(model, str(urdf_path), kind, package_dirs=dirs)
+        else:
+            geom = pin.buildGeomFromUrdfString(model, xml, kind, package_dirs=dirs)
     except Exception as e:  # noqa: BLE001 - Pinocchio raises bare ValueError/RuntimeError
         lines = str(e).strip().splitlines() or [type(e).__name__]
         raise ValueError(f"its {str(kind).rsplit('.', 1)[-1].lower()} geometry cannot be loaded: {lines[0].rstrip('.')} (mesh "
@@ -724,7 +749,7 @@ def _vector(v: Any, source: object, key: str, n: int) -> np.ndarray:
 # Building a Robot from its TOML
 # --------------------------------------------------------------------------------------------
 
-TOP_KEYS = {"name", "urdf", "srdf", "root_yaw_deg", "feet", "joints", "standing", "execution", "upper_body_map", "contact", "sim",
+TOP_KEYS = {"name", "urdf", "srdf", "root_link", "root_yaw_deg", "feet", "joints", "standing", "execution", "upper_body_map", "contact", "sim",
             "actuators"}
 
 #: [kg m^2] reflected rotor inertia of a joint the robot TOML gives no data for
@@ -755,8 +780,18 @@ def _build(path: Path, text: str | None = None) -> Robot:
         srdf_path = _resolve(_string(raw["srdf"], src, "srdf"), path)
         if not srdf_path.is_file():
             raise RobotConfigError(src, "srdf", f"file not found: {srdf_path}")
+    root_link = _string(raw["root_link"], src, "root_link") if "root_link" in raw else None
+    if root_link is not None:
+        import xml.etree.ElementTree as ET
+
+        from .reroot import reroot_urdf
+
+        try:
+            reroot_urdf(urdf_path, root_link)
+        except (ValueError, ET.ParseError) as e:
+            raise RobotConfigError(src, "root_link", str(e).splitlines()[0]) from None
     try:
-        model, continuous = urdf_model(urdf_path)
+        model, continuous = urdf_model(urdf_path, root_link)
     except Exception as e:  # noqa: BLE001 - Pinocchio raises bare RuntimeError/ValueError
         raise RobotConfigError(src, "urdf", f"Pinocchio cannot load it: {str(e).splitlines()[0]}") from None
 
@@ -974,7 +1009,7 @@ def _build(path: Path, text: str | None = None) -> Robot:
         execution=execution, actuated_joints=tuple(joint_names), q_lower=lower, q_upper=upper_lim, v_max=vmax,
         mass=float(pin.computeTotalMass(model)), knee_straight=knee_straight, knee_bend=knee_bend,
         extended_waist_height=z_ext, leg_length=leg_length, foot_y=foot_y, feet_x=feet_x,
-        model_notes=tuple(model_notes), root_yaw=root_yaw,
+        model_notes=tuple(model_notes), root_yaw=root_yaw, root_link=root_link,
     )
     if execution.h_w >= z_ext:
         raise RobotConfigError(src, "execution.h_w", f"{execution.h_w} m is not below the extended-leg waist height "
