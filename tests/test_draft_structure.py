@@ -654,3 +654,22 @@ def test_a_urdf_pinocchio_cannot_read_is_one_line(tmp_path):
         urdf_model(bad)
     msg = str(e.value)
     assert "\n" not in msg and "no known type [spherical]" in msg, msg
+
+
+def test_visual_meshes_serve_when_a_urdf_has_no_collision_geometry(tmp_path):
+    """The box humanoid with every <collision> made a <visual> (URDFs exported with visual meshes
+    only): the loader and the draft take the visual geometry, with the same feet and soles."""
+    from ocp_dance.robots.registry import has_collision_geometry
+
+    path = _humanoid(tmp_path / "box.urdf")
+    vis = tmp_path / "vis.urdf"
+    vis.write_text(path.read_text().replace("<collision>", "<visual>").replace("</collision>", "</visual>"))
+    assert has_collision_geometry(path) and not has_collision_geometry(vis)
+    _, s0 = _draft(path)
+    model, s1 = _draft(vis)
+    assert s1.feet == s0.feet and s1.legs == s0.legs and s1.undecided == []
+    assert s1.sole_size == pytest.approx(s0.sole_size) and s1.sole_offset == s0.sole_offset
+    from ocp_dance.robots.draft import draft_robot
+
+    d = draft_robot(vis, tmp_path / "vis.toml")
+    assert any("no <collision> element" in n for n in d.notes)

@@ -397,7 +397,7 @@ def draft_robot(urdf: str | Path, out: str | Path, srdf: str | Path | None = Non
     """
     from .draft_structure import RerootNeeded, draft_structure
     from .feasible import height_ranges
-    from .registry import RobotConfigError, _build, build_collision_model, urdf_model
+    from .registry import RobotConfigError, _build, build_collision_model, has_collision_geometry, urdf_model
 
     urdf, out = Path(urdf), Path(out)
     if not urdf.is_file():
@@ -429,6 +429,9 @@ def draft_robot(urdf: str | Path, out: str | Path, srdf: str | Path | None = Non
     name = name or _robot_name(urdf)
     urdf_key = _urdf_key(urdf, out)
     undecided, notes = list(st.undecided), list(continuous)
+    if not has_collision_geometry(urdf):
+        notes.append("collision geometry: the URDF has no <collision> element; its <visual> meshes serve (the "
+                     "loader does the same): the soles are measured and self-collision checked on them (convex hulls)")
     guesses = list(st.notes)
     if reroot:
         guesses.insert(0, f"root_link = {reroot[0]}: {reroot[1]}; the loader re-roots the URDF there (the same links "

@@ -785,8 +785,8 @@ def _spread_yaw(kin: _Kinematics, low: dict[int, float]) -> float:
     are laid along the robot's axes."""
     if not low:
         raise ValueError("no feet: the URDF has no collision geometry below its root link (robot init finds the "
-                         "feet and measures the soles on the <collision> geometry; a copy of the <visual> meshes "
-                         "serves)")
+                         "feet and measures the soles on the <collision> geometry, or on the <visual> one when the "
+                         "URDF has no <collision> element)")
     model = kin.model
     a = min(low, key=low.get)
     off = [j for j in low if j not in model.supports[a] and a not in model.supports[j]]

@@ -570,6 +570,13 @@ def _adapt_geometry(geom: pin.GeometryModel, root_yaw: float) -> pin.GeometryMod
     return geom
 
 
+def has_collision_geometry(urdf_path: str | Path) -> bool:
+    """Whether any link of the URDF has a ``<collision>`` element."""
+    import xml.etree.ElementTree as ET
+
+    return any(link.find("collision") is not None for link in ET.parse(urdf_path).getroot().findall("link"))
+
+
 def build_collision_model(model: pin.Model, urdf_path: Path, root_yaw: float = 0.0,
                           kind: pin.GeometryType = pin.GeometryType.COLLISION,
                           root_link: str | None = None) -> pin.GeometryModel:
@@ -580,7 +587,8 @@ def build_collision_model(model: pin.Model, urdf_path: Path, root_yaw: float = 0
     folder and each folder above it, nearest first (a relative ``meshes/x.stl`` beside the URDF;
     ``package://NAME/...`` in the folder holding NAME, wherever the package was unpacked), then
     in ``ROS_PACKAGE_PATH`` (Pinocchio's own rule). ``root_link``: the model is of the URDF
-    re-rooted there (:func:`urdf_model`).
+    re-rooted there (:func:`urdf_model`). A URDF without any ``<collision>`` element gets its
+    ``<visual>`` geometry as collision geometry (:func:`has_collision_geometry` tells).
 
     Raises:
         ValueError: (one line) a mesh that is not found or cannot be read.
@@ -589,6 +597,8 @@ def build_collision_model(model: pin.Model, urdf_path: Path, root_yaw: float = 0
     dirs = package_dirs() + [str(d) for d in (here, *here.parents)]
     try:
         xml = _urdf_xml(urdf_path, root_link)
+        if kind == pin.GeometryType.COLLISION and not has_collision_geometry(urdf_path):
+            kind = pin.GeometryType.VISUAL
         if xml is None:
             geom = pin.buildGeomFromUrdf(model, str(urdf_path), kind, package_dirs=dirs)
         else:
