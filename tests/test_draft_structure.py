@@ -624,10 +624,9 @@ def test_h_w_where_single_support_needs_the_least(tmp_path):
     from ocp_dance.robots.feasible import height_ranges
 
     _, robot = _loaded(_humanoid(tmp_path / "box.urdf"), tmp_path)
-    for scale in (1.0, None):
-        if scale is None:  # effort limits lowered until single support exceeds them at every height
-            scale = 0.9 * min(s.effort_ratio for s in hr.samples if s.effort_ratio is not None)
-            robot.model.effortLimit[:] *= scale
+    least = min(s.effort_ratio for s in height_ranges(robot, effort_fraction=0.01).samples if s.effort_ratio is not None)
+    for scale in (1.0, 0.9 * least):  # then effort limits lowered until single support exceeds them everywhere
+        robot.model.effortLimit[:] *= scale
         hr = height_ranges(robot, effort_fraction=0.01)
         assert hr.limits is not None and hr.effort is None
         notes, undecided = [], []
