@@ -298,7 +298,7 @@ def _joint(name: str, parent: str, child: str, axis: str, xyz=(0, 0, 0), rpy=(0,
 def _humanoid(path: Path, legs: int | None = 6, t_pose: bool = False, toe: bool = False, torso: bool = True,
               toe_drop: float = 0.0, slid: bool = False, foot_turned: bool = False, asym: float = 0.0,
               chest_root: bool = False, floor_root: bool = False, quarter_turn: bool = False,
-              continuous: tuple = ()) -> Path:
+              continuous: tuple = (), elbow_limits: tuple = (-2.5, 0.0)) -> Path:
     """A box humanoid: pelvis root, legs (hip yaw, roll, pitch, knee, ankle pitch, roll; ``legs=5``
     drops the hip yaw; None: no legs), a torso yaw, two arms (shoulder pitch, roll, yaw, elbow,
     wrist yaw; ``t_pose``: horizontal at q = 0, elbow axis vertical), a neck yaw.
@@ -358,7 +358,7 @@ def _humanoid(path: Path, legs: int | None = 6, t_pose: bool = False, toe: bool 
                   _link(f"{s}_upper_arm", 1.5, (0.06, 0.06, 0.2), (0, 0, -0.12)),
                   _joint(f"{s}_shoulder_yaw", f"{s}_sr", f"{s}_upper_arm", "0 0 1"),
                   _link(f"{s}_forearm", 1.0, (0.05, 0.05, 0.2), (0, -slide, -0.1)),
-                  _joint(f"{s}_elbow", f"{s}_upper_arm", f"{s}_forearm", "0 1 0", (0, slide, -0.25), limits=(-2.5, 0.0)),
+                  _joint(f"{s}_elbow", f"{s}_upper_arm", f"{s}_forearm", "0 1 0", (0, slide, -0.25), limits=elbow_limits),
                   _link(f"{s}_hand", 0.4, (0.04, 0.08, 0.1), (0, 0, -0.06)),
                   _joint(f"{s}_wrist_yaw", f"{s}_forearm", f"{s}_hand", "0 0 1", (0, -slide, -0.22))]
     if floor_root or quarter_turn:
@@ -672,3 +672,27 @@ def test_visual_meshes_serve_when_a_urdf_has_no_collision_geometry(tmp_path):
 
     d = draft_robot(vis, tmp_path / "vis.toml")
     assert any("no <collision> element" in n for n in d.notes)
+
+
+def test_symmetric_elbow_keeps_the_upper_arm_twist_inside_its_limits(tmp_path):
+    """Arms horizontal at q = 0 and an elbow bending as far either way (Booster T1's +-2.27 rad):
+    the arm hangs with its upper-arm twist at 0, inside its +-2 rad limits, not half a turn
+    (out of them); the elbow's flexion is then its negative range, and it bends the hand forward."""
+    model, s = _draft(_humanoid(tmp_path / "t.urdf", t_pose=True, elbow_limits=(-2.5, 2.5)))
+    assert s.undecided == []
+    data = model.createData()
+    q0 = _anatomical_zero(model, s)
+    for side in ("l", "r"):
+        twist = s.drive[f"{side}_shoulder_yaw"]
+        assert twist["angle"].endswith("_shoulder_yaw") and twist["offset"] == pytest.approx(0.0, abs=1e-7)
+        elbow = s.drive[f"{side}_elbow"]
+        assert elbow["angle"].endswith("_elbow") and elbow["offset"] == pytest.approx(0.0, abs=1e-7)
+        iq = model.joints[model.getJointId(f"{side}_elbow")].idx_q
+        hand = model.getJointId(f"{side}_wrist_yaw")
+        pin.forwardKinematics(model, data, q0)
+        x0 = data.oMi[hand].translation[0]
+        q = q0.copy()
+        q[iq] += elbow["sign"] * 0.5  # anatomical flexion +0.5 rad
+        pin.forwardKinematics(model, data, q)
+        assert data.oMi[hand].translation[0] > x0 + 0.05
+    _check_drive_axes(model, s)

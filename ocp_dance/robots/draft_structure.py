@@ -16,7 +16,9 @@ Frames and conventions (SI units: m, rad, kg):
 * Neutral configuration ``q0 = pin.neutral(model)``: everything structural is read there.
 * Anatomical zero ``q*``: every anatomical angle zero. Legs, torso, neck and wrists at their
   URDF zero; each arm hanging straight down: upper-arm and forearm long axes along -z, the
-  elbow flexion axis lateral so that the elbow's range bends the forearm forward, and for a
+  elbow flexion axis lateral so that the elbow's larger range bends the forearm forward (or, when it
+  bends at least MIN_FLEXION forward either way, so that the upper-arm twist stays inside its
+  limits), and for a
   z-x-z shoulder the roll axis along x (abduction in the frontal plane). Found by least
   squares from ``q0`` (G1's elbow is straight at q = pi/2). The drive offsets are ``q*``.
 
@@ -91,6 +93,9 @@ SIDE_EPS = 0.01
 #: [m] a toe: the lowest body beyond a leg's 6th joint, whose 6th joint's body reaches within this
 #: of it (a toe link as low as the sole, or a hair lower)
 TOE_TOL = 0.02
+#: [rad] forward elbow flexion from straight that is enough when the elbow also bends as far backward
+#: (a symmetric elbow range): the upper arm is then not turned half a turn to make the larger range forward
+MIN_FLEXION = math.pi / 2
 #: a root link lower than this fraction of the hip height above the soles, below the hips, is not a
 #: waist (a root link at the floor)
 ROOT_BELOW = 0.5
@@ -555,22 +560,28 @@ def _arm_zero(kin: _Kinematics, arm: _Arm, q0: np.ndarray) -> tuple[np.ndarray, 
         return least_squares(residual, x0, method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14).x
 
     x = solve(q0[idx])
-    forward = _flexes_forward(kin, arm, x, idx, q0)
-    if not forward and arm.twist_ua is not None:
+    fwd, back = _flexion_ranges(kin, arm, x, idx, q0)
+    if fwd < back and arm.twist_ua is not None:
         k = joints.index(arm.twist_ua)
         lo, hi = model.lowerPositionLimit[idx[k]], model.upperPositionLimit[idx[k]]
         turned = x.copy()
         turned[k] = min((x[k] + math.pi, x[k] - math.pi), key=lambda v: 0.0 if lo <= v <= hi else 1.0)
-        x = solve(turned)
-        forward = _flexes_forward(kin, arm, x, idx, q0)
+        x2 = solve(turned)
+        fwd2, back2 = _flexion_ranges(kin, arm, x2, idx, q0)
+        inside = [lo - 1e-9 <= v[k] <= hi + 1e-9 for v in (x, x2)]
+        # the half turn, unless it takes the twist out of its limits while the elbow already flexes
+        # forward enough without it (a symmetric elbow range: both ways are the same arm)
+        if not (inside[0] and not inside[1] and fwd >= MIN_FLEXION):
+            x, fwd, back = x2, fwd2, back2
     res = float(np.linalg.norm(residual(x)))
     kin.run(q0)
-    return x, res, forward
+    return x, res, fwd >= back or fwd >= MIN_FLEXION
 
 
-def _flexes_forward(kin: _Kinematics, arm: _Arm, x: np.ndarray, idx: list[int], q0: np.ndarray) -> bool:
-    """Whether, with the arm joints (configuration indices ``idx``) at ``x``, the elbow's larger
-    range from its straight value ``x[-1]`` bends the forearm forward (anatomical flexion > 0)."""
+def _flexion_ranges(kin: _Kinematics, arm: _Arm, x: np.ndarray, idx: list[int], q0: np.ndarray) -> tuple[float, float]:
+    """[rad] (forward, backward): how far the elbow can bend the forearm forward (anatomical
+    flexion > 0) and backward from its straight value ``x[-1]``, with the arm joints
+    (configuration indices ``idx``) at ``x``."""
     model = kin.model
     q = q0.copy()
     q[idx] = x
@@ -579,7 +590,7 @@ def _flexes_forward(kin: _Kinematics, arm: _Arm, x: np.ndarray, idx: list[int], 
     up = float(model.upperPositionLimit[idx[-1]]) - x[-1]
     down = x[-1] - float(model.lowerPositionLimit[idx[-1]])
     kin.run(q0)
-    return sign * (1.0 if up >= down else -1.0) > 0
+    return (up, down) if sign > 0 else (down, up)
 
 
 # --------------------------------------------------------------------------------------------
