@@ -128,3 +128,26 @@ def test_init_reroots_humanoids_whose_legs_do_not_start_at_the_root(tmp_path, kw
         for f in ("l_foot", "r_foot", "head"):
             assert np.allclose(d0.oMf[m0.getFrameId(f)].homogeneous, d1.oMf[r.model.getFrameId(f)].homogeneous,
                                atol=1e-9), f
+
+
+def test_leg_chains_of_a_rerooted_robot_whose_joint_is_named_like_a_link(tmp_path):
+    """Booster T1 names a joint and a link ``Waist``; re-rooted, the leg chains lock that joint,
+    and Pinocchio's reduced model would hold two frames of one name: the chains still build, and
+    each one's sole centre is the robot's."""
+    from ocp_dance.robots.draft import draft_robot, write_draft
+    from ocp_dance.robots.leg_ik import _chains
+
+    path = _humanoid(tmp_path / "h.urdf", chest_root=True)
+    path.write_text(path.read_text().replace('name="torso_yaw_joint"', 'name="chest"'))
+    out = tmp_path / "h.toml"
+    d = draft_robot(path, out)
+    write_draft(d, out)
+    r = load_robot(out, cache=False)
+    assert r.root_link == "pelvis" and sum(f.name == "chest" for f in r.model.frames) == 2
+    q = r.standing_q()
+    q[7:] += 0.05
+    for i, c in enumerate(_chains(r)):
+        data = c.model.createData()
+        pin.framesForwardKinematics(c.model, data, q[c.q_of])
+        M = r.sole_placement(q, ("left", "right")[i])
+        assert np.allclose(data.oMf[c.fid].homogeneous, M.homogeneous, atol=1e-12)
