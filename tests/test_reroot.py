@@ -131,9 +131,9 @@ def test_init_reroots_humanoids_whose_legs_do_not_start_at_the_root(tmp_path, kw
 
 
 def test_leg_chains_of_a_rerooted_robot_whose_joint_is_named_like_a_link(tmp_path):
-    """Booster T1 names a joint and a link ``Waist``; re-rooted, the leg chains lock that joint,
-    and Pinocchio's reduced model would hold two frames of one name: the chains still build, and
-    each one's sole centre is the robot's."""
+    """Booster T1 names a joint and a link ``Waist``; re-rooted, the leg chains and the OCP's
+    reduced twin lock that joint, and Pinocchio's reduced model would hold two frames of one name:
+    they still build, and each chain's sole centre is the robot's."""
     from ocp_dance.robots.draft import draft_robot, write_draft
     from ocp_dance.robots.leg_ik import _chains
 
@@ -151,3 +151,8 @@ def test_leg_chains_of_a_rerooted_robot_whose_joint_is_named_like_a_link(tmp_pat
         pin.framesForwardKinematics(c.model, data, q[c.q_of])
         M = r.sole_placement(q, ("left", "right")[i])
         assert np.allclose(data.oMf[c.fid].homogeneous, M.homogeneous, atol=1e-12)
+    from ocp_dance.ocp.twin import CasadiTwin  # the OCP's reduced twin locks it too
+
+    legs = r.leg_joints["left"] + r.leg_joints["right"]
+    twin, q_idx, _ = CasadiTwin.reduced(r.model, legs, q)
+    assert twin.model.nq == 7 + 12 and len(q_idx) == 19

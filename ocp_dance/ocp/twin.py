@@ -40,6 +40,8 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from ..robots.registry import reduced_model
+
 __all__ = ["CasadiTwin", "UnsupportedJoint", "quat_to_rot", "skew"]
 
 
@@ -240,7 +242,7 @@ class CasadiTwin:
             raise ValueError(f"joints_free: not joints of the model: {', '.join(sorted(unknown))}")
         root_names = {model.names[j] for j in range(1, model.njoints) if model.parents[j] == 0}
         lock = [j for j in range(1, model.njoints) if model.names[j] not in free | root_names]
-        red = pin.buildReducedModel(model, lock, np.asarray(q_ref, dtype=float))
+        red = reduced_model(model, lock, q_ref)
         q_idx, v_idx = [], []
         for j in range(1, red.njoints):
             fj = model.joints[model.getJointId(red.names[j])]

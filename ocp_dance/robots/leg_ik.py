@@ -31,6 +31,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from .registry import reduced_model
+
 SIDES = ("left", "right")
 
 _LAMBDA0 = 1e-3      # initial LM damping [dimensionless, on J^T J]
@@ -38,27 +40,6 @@ _LAMBDA_MIN = 1e-12
 _LAMBDA_MAX = 1e8
 _LIMIT_EPS = 1e-9    # [rad] tolerance of the joint-limit check
 _DIAG = np.diag_indices(6)
-
-
-def _unclash_locked(model: pin.Model, lock: list[int]) -> pin.Model:
-    """``model``, or a copy in which each joint of ``lock`` whose name another frame also has (a URDF
-    joint named like a link, Booster T1's ``Waist``) is renamed ``NAME#joint`` (joint and joint
-    frame): ``buildReducedModel`` turns a locked joint into a fixed frame of the joint's name and
-    then cannot tell the two frames apart."""
-    count: dict[str, int] = {}
-    for f in model.frames:
-        count[f.name] = count.get(f.name, 0) + 1
-    clash = [j for j in lock if count.get(model.names[j], 0) > 1]
-    if not clash:
-        return model
-    model = model.copy()
-    for j in clash:
-        new = f"{model.names[j]}#joint"
-        for f in model.frames:
-            if f.type == pin.FrameType.JOINT and f.parentJoint == j:
-                f.name = new
-        model.names[j] = new
-    return model
 
 
 class _Chain:
@@ -77,8 +58,7 @@ class _Chain:
         sole = full.frames[robot.sole_frame_ids[i]]
         support = set(full.supports[sole.parentJoint])
         lock = [j for j in range(1, full.njoints) if j not in support]
-        full = _unclash_locked(full, lock)
-        red = pin.buildReducedModel(full, lock, pin.neutral(full))
+        red = reduced_model(full, lock, pin.neutral(full))
         parent = red.frames[red.getFrameId(sole.name)]
         offset = pin.SE3(np.eye(3), np.asarray(robot.sole_offsets[i], float))
         self.fid = red.addFrame(pin.Frame(f"{sole.name}/centre", parent.parentJoint, red.getFrameId(sole.name),

@@ -542,6 +542,27 @@ def urdf_model(urdf_path: str | Path, root_link: str | None = None) -> tuple[pin
                  "(one configuration value per joint)"]
 
 
+def reduced_model(model: pin.Model, lock: list[int], q_ref: np.ndarray) -> pin.Model:
+    """``pin.buildReducedModel(model, lock, q_ref)``, for models in which a locked joint is named
+    like another frame (a URDF joint named like a link, Booster T1's ``Waist``): the reduction
+    turns a locked joint into a fixed frame of the joint's name and then cannot tell the two
+    frames apart, so such a joint is first renamed ``NAME#joint`` (joint and joint frame) in a
+    copy of the model."""
+    count: dict[str, int] = {}
+    for f in model.frames:
+        count[f.name] = count.get(f.name, 0) + 1
+    clash = [j for j in lock if count.get(model.names[j], 0) > 1]
+    if clash:
+        model = model.copy()
+        for j in clash:
+            new = f"{model.names[j]}#joint"
+            for f in model.frames:
+                if f.type == pin.FrameType.JOINT and f.parentJoint == j:
+                    f.name = new
+            model.names[j] = new
+    return pin.buildReducedModel(model, lock, np.asarray(q_ref, dtype=float))
+
+
 def turn_root(model: pin.Model, yaw: float) -> None:
     """Turn the free-flyer root's frame by ``yaw`` [rad] about its z axis, in place: the root's
     children, its body's inertia and its frames are re-expressed in the turned frame, so every
