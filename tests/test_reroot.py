@@ -153,6 +153,8 @@ def test_leg_chains_of_a_rerooted_robot_whose_joint_is_named_like_a_link(tmp_pat
         assert np.allclose(data.oMf[c.fid].homogeneous, M.homogeneous, atol=1e-12)
     from ocp_dance.ocp.twin import CasadiTwin  # the OCP's reduced twin locks it too
 
-    legs = r.leg_joints["left"] + r.leg_joints["right"]
-    twin, q_idx, _ = CasadiTwin.reduced(r.model, legs, q)
-    assert twin.model.nq == 7 + 12 and len(q_idx) == 19
+    for free in (r.leg_joints["left"] + r.leg_joints["right"],  # the joint named like a link locked, or moving
+                 [n for n in r.actuated_joints if n != "neck_yaw_joint"]):
+        twin, q_idx, _ = CasadiTwin.reduced(r.model, free, q)
+        assert twin.model.nq == 7 + len(free) and len(q_idx) == 7 + len(free)
+        assert sorted(f.name for f in twin.model.frames if f.name == "chest") == ["chest", "chest"]

@@ -543,24 +543,27 @@ def urdf_model(urdf_path: str | Path, root_link: str | None = None) -> tuple[pin
 
 
 def reduced_model(model: pin.Model, lock: list[int], q_ref: np.ndarray) -> pin.Model:
-    """``pin.buildReducedModel(model, lock, q_ref)``, for models in which a locked joint is named
-    like another frame (a URDF joint named like a link, Booster T1's ``Waist``): the reduction
-    turns a locked joint into a fixed frame of the joint's name and then cannot tell the two
-    frames apart, so such a joint is first renamed ``NAME#joint`` (joint and joint frame) in a
-    copy of the model."""
+    """``pin.buildReducedModel(model, lock, q_ref)``, also for models in which two frames share a
+    name (a URDF joint named like a link, Booster T1's ``Waist``): the reduction looks frames up by
+    name and refuses such a name, so the non-joint frames of a shared name are renamed in a copy of
+    the model for the reduction and get their names back in the reduced model."""
     count: dict[str, int] = {}
     for f in model.frames:
         count[f.name] = count.get(f.name, 0) + 1
-    clash = [j for j in lock if count.get(model.names[j], 0) > 1]
-    if clash:
-        model = model.copy()
-        for j in clash:
-            new = f"{model.names[j]}#joint"
-            for f in model.frames:
-                if f.type == pin.FrameType.JOINT and f.parentJoint == j:
-                    f.name = new
-            model.names[j] = new
-    return pin.buildReducedModel(model, lock, np.asarray(q_ref, dtype=float))
+    shared = {n for n, c in count.items() if c > 1}
+    if not shared:
+        return pin.buildReducedModel(model, lock, np.asarray(q_ref, dtype=float))
+    model = model.copy()
+    back = {}
+    for k, f in enumerate(model.frames):
+        if f.name in shared and f.type != pin.FrameType.JOINT:
+            back[f"{f.name}#frame{k}"] = f.name
+            f.name = f"{f.name}#frame{k}"
+    red = pin.buildReducedModel(model, lock, np.asarray(q_ref, dtype=float))
+    for f in red.frames:
+        if f.name in back:
+            f.name = back[f.name]
+    return red
 
 
 def turn_root(model: pin.Model, yaw: float) -> None:
