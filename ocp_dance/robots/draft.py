@@ -397,7 +397,8 @@ def draft_robot(urdf: str | Path, out: str | Path, srdf: str | Path | None = Non
     """
     from .draft_structure import RerootNeeded, draft_structure
     from .feasible import height_ranges
-    from .registry import RobotConfigError, _build, build_collision_model, has_collision_geometry, urdf_model
+    from .registry import (RobotConfigError, _build, build_collision_model, has_collision_geometry, rerooted_urdf,
+                           urdf_model)
 
     urdf, out = Path(urdf), Path(out)
     if not urdf.is_file():
@@ -407,11 +408,12 @@ def draft_robot(urdf: str | Path, out: str | Path, srdf: str | Path | None = Non
         raise InputError(srdf_p, "", "no such SRDF file")
     def structure(root_link: str | None):
         try:
-            model, continuous = urdf_model(urdf, root_link)
+            xml = rerooted_urdf(urdf, root_link)
+            model, continuous = urdf_model(urdf, xml)
         except Exception as e:  # noqa: BLE001 - Pinocchio raises bare RuntimeError/ValueError
             raise InputError(urdf, "", f"Pinocchio cannot load it: {str(e).splitlines()[0]}") from None
         try:
-            gm = build_collision_model(model, urdf, root_link=root_link)
+            gm = build_collision_model(model, urdf, xml=xml)
         except ValueError as e:
             raise InputError(urdf, "", f"{e}; robot init finds the feet and measures the soles on the collision "
                                        "geometry") from None
@@ -422,7 +424,7 @@ def draft_robot(urdf: str | Path, out: str | Path, srdf: str | Path | None = Non
         try:
             st, continuous = structure(None)
         except RerootNeeded as e:
-            reroot = (e.link, str(e).split(": make ", 1)[0])
+            reroot = (e.link, e.why)
             st, continuous = structure(e.link)
     except ValueError as e:
         raise InputError(urdf, "", str(e) + (f" (with the URDF re-rooted at {reroot[0]})" if reroot else "")) from None

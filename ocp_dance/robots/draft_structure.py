@@ -256,11 +256,11 @@ def _lowest_points(model: pin.Model, geom_model: pin.GeometryModel, data: pin.Da
 
 class RerootNeeded(ValueError):
     """The legs do not start at the URDF's root link; ``link`` is the link to root it at (the
-    robot TOML's ``root_link``: :mod:`ocp_dance.robots.reroot`)."""
+    robot TOML's ``root_link``: :mod:`ocp_dance.robots.reroot`), ``why`` what was found."""
 
-    def __init__(self, message: str, link: str):
-        super().__init__(message)
-        self.link = link
+    def __init__(self, why: str, advice: str, link: str):
+        super().__init__(f"{why}: {advice}")
+        self.why, self.link = why, link
 
 
 def _link_name(model: pin.Model, j: int) -> str:
@@ -822,13 +822,14 @@ def _find_legs(kin: _Kinematics, low: dict[int, float], notes: list[str]) -> _Le
     if shared:
         below = {sgn: [j for j in chain[sgn] if j not in shared] for sgn in (1, -1)}
         legs = all(len(b) == 6 and all(model.joints[j].nq == 1 for j in b) for b in below.values())
-        raise (RerootNeeded if legs else ValueError)(f"the lowest bodies on the two sides ({_link_name(model, foot[1])}, "
-                         f"{_link_name(model, foot[-1])}) hang from the root through shared joints "
-                         f"({', '.join(names[j] for j in shared)}): "
-                         + (f"the robot loader needs each leg's 6 joints to start at the root link; the legs branch at "
-                            f"{_link_name(model, shared[-1])}: make it the URDF's root link" if legs else
-                            f"they are not two legs ({len(below[1])} and {len(below[-1])} joints below them; a leg is 6 "
-                            f"one-dof joints from the root link)"), *([_link_name(model, shared[-1])] if legs else []))
+        why = (f"the lowest bodies on the two sides ({_link_name(model, foot[1])}, {_link_name(model, foot[-1])}) "
+               f"hang from the root through shared joints ({', '.join(names[j] for j in shared)})")
+        if not legs:
+            raise ValueError(f"{why}: they are not two legs ({len(below[1])} and {len(below[-1])} joints below them; "
+                             "a leg is 6 one-dof joints from the root link)")
+        branch = _link_name(model, shared[-1])
+        raise RerootNeeded(why, "the robot loader needs each leg's 6 joints to start at the root link; the legs branch "
+                                f"at {branch}: make it the URDF's root link", branch)
     for sgn in (1, -1):
         one = [j for j in chain[sgn] if model.joints[j].nq == 1 and model.joints[j].nv == 1]
         if len(chain[sgn]) > 6 and len(one) == len(chain[sgn]):
@@ -847,11 +848,12 @@ def _find_legs(kin: _Kinematics, low: dict[int, float], notes: list[str]) -> _Le
                       if f.type == pin.FrameType.BODY and f.parentJoint == 1
                       and abs(f.placement.translation[2] - hip) < ROOT_BELOW * (hip - sole))
         pelvis = [n for _, n in near]
-        raise (RerootNeeded if pelvis else ValueError)(f"the URDF's root link {_link_name(model, 1)} lies {hip:.3f} m below the hips, "
-                         f"{-sole:.3f} m above the soles: the robot loader stands the robot by its root link (h_w is "
-                         f"its height); make the link the legs hang from the URDF's root link"
-                         + (f" ({', '.join(pelvis)} is on the root body near the hips)" if pelvis else ""),
-                         *(pelvis[:1]))
+        why = f"the URDF's root link {_link_name(model, 1)} lies {hip:.3f} m below the hips, {-sole:.3f} m above the soles"
+        advice = ("the robot loader stands the robot by its root link (h_w is its height); make the link the legs hang "
+                  "from the URDF's root link")
+        if not pelvis:
+            raise ValueError(f"{why}: {advice}")
+        raise RerootNeeded(why, f"{advice} ({', '.join(pelvis)} is on the root body near the hips)", pelvis[0])
     for sgn in (1, -1):
         knee[sgn], ankle[sgn] = _knee_ankle(kin, chain[sgn], where[sgn])
     return _Legs(foot, chain, knee, ankle, low)

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from .stance import StanceError, StanceSolver, StanceSpec
+from .stance import StanceError
 
 #: [rad] knee-bend step of the scan
 STEP_RAD = 0.02
@@ -90,11 +90,6 @@ class HeightRanges:
         return min(self.samples, key=lambda s: abs(s.h - h))
 
 
-def _stance_solver(robot) -> StanceSolver:
-    return StanceSolver(StanceSpec(robot.model, robot.sole_frame_ids, robot.sole_offsets, robot.leg_q,
-                                   robot.knee_q, robot.base_configuration(), robot.foot_y, robot.feet_x))
-
-
 def single_support(robot, q_double: np.ndarray, side: int = 0) -> np.ndarray:
     """The single-support stance on sole ``side`` (0 left) of a double-support stance: the
     stance leg's joints and the root position (root upright, zero yaw) move so that the sole
@@ -151,7 +146,7 @@ def static_torques(robot, q: np.ndarray, side: int = 0) -> tuple[np.ndarray, np.
 def height_scan(robot, step: float = STEP_RAD, max_bend: float = MAX_BEND_RAD) -> list[HeightSample]:
     """The scan of the module docstring, from straight knees to the knee's limit, at most
     ``max_bend`` [rad] of flexion, or until the stance solver fails (legs folded beyond reach)."""
-    solver = _stance_solver(robot)
+    solver = robot.stance_solver()
     model = robot.model
     k = robot.knee_q[0] - 7
     room = (robot.q_upper[k] if robot.knee_bend > 0 else -robot.q_lower[k]) - robot.knee_bend * robot.knee_straight[0]

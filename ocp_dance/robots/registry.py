@@ -238,6 +238,8 @@ class Robot:
     #: the URDF link the loader made the root (``root_link``; :mod:`ocp_dance.robots.reroot`), or
     #: None for the URDF's own root
     root_link: str | None = None
+    #: the re-rooted URDF text ``model`` was built from (:func:`rerooted_urdf`), None for the file
+    urdf_xml: str | None = field(default=None, repr=False)
     #: the robot TOML's text as loaded (what a Motion carries, :func:`robot_spec`)
     toml_text: str = field(default="", repr=False)
     #: what the loader changed in the URDF's model (one line each: :func:`balance_inertias`)
@@ -258,7 +260,7 @@ class Robot:
         if self._geometry is None:
             try:
                 self._geometry = build_collision_model(self.model, self.urdf_path, self.root_yaw,
-                                                       root_link=self.root_link)
+                                                       xml=self.urdf_xml)
             except ValueError as e:
                 raise RobotConfigError(self.config_path, "urdf", f"{self.urdf_path}: {e}") from None
         return self._geometry
@@ -280,7 +282,8 @@ class Robot:
             q[self.model.joints[self.model.getJointId(j)].idx_q] = v
         return q
 
-    def _stance_solver(self) -> StanceSolver:
+    def stance_solver(self) -> StanceSolver:
+        """The robot's double-support stance solver (:mod:`ocp_dance.robots.stance`)."""
         spec = StanceSpec(self.model, self.sole_frame_ids, self.sole_offsets, self.leg_q, self.knee_q,
                           self.base_configuration(), self.foot_y, self.feet_x)
         return StanceSolver(spec)
@@ -306,7 +309,7 @@ class Robot:
                                    f"{h} m is not below the extended-leg waist height {self.extended_waist_height:.4f} m; "
                                    + self.height_advice())
         if h not in self._standing:
-            solver = self._stance_solver()
+            solver = self.stance_solver()
             try:
                 x, _ = solver.height_stance(h, self.knee_straight, self.knee_bend)
             except StanceError as e:
@@ -480,9 +483,14 @@ def _quiet_urdf_parse(build):
     raise ValueError(why) from None
 
 
-def _urdf_xml(urdf_path: str | Path, root_link: str | None) -> str | None:
+def rerooted_urdf(urdf_path: str | Path, root_link: str | None) -> str | None:
     """The URDF's text re-rooted at ``root_link`` (:func:`ocp_dance.robots.reroot.reroot_urdf`),
-    or None to read the file as it is (``root_link`` None or already the root)."""
+    or None to read the file as it is (``root_link`` None or already the root): what
+    :func:`urdf_model` and :func:`build_collision_model` take as ``xml``.
+
+    Raises:
+        ValueError: (one line) ``root_link`` is not a link of the URDF, or cannot be the root.
+    """
     if root_link is None:
         return None
     from .reroot import reroot_urdf, urdf_root_link
@@ -490,9 +498,9 @@ def _urdf_xml(urdf_path: str | Path, root_link: str | None) -> str | None:
     return None if urdf_root_link(urdf_path) == root_link else reroot_urdf(urdf_path, root_link)
 
 
-def urdf_model(urdf_path: str | Path, root_link: str | None = None) -> tuple[pin.Model, list[str]]:
+def urdf_model(urdf_path: str | Path, xml: str | None = None) -> tuple[pin.Model, list[str]]:
     """The Pinocchio model of a URDF with a free-flyer root, each continuous joint made revolute;
-    with ``root_link``, of the URDF re-rooted at that link (:mod:`ocp_dance.robots.reroot`).
+    with ``xml``, of that text of the URDF (its re-rooted text, :func:`rerooted_urdf`).
 
     Pinocchio gives a continuous joint two configuration variables (cos, sin) and one velocity;
     the robot's configuration layout (one value per joint after the root) takes one each, so such
@@ -503,7 +511,6 @@ def urdf_model(urdf_path: str | Path, root_link: str | None = None) -> tuple[pin
     Raises:
         ValueError: (one line) a URDF Pinocchio cannot read, with what its URDF parser said.
     """
-    xml = _urdf_xml(urdf_path, root_link)
     if xml is None:
         model = _quiet_urdf_parse(lambda: pin.buildModelFromUrdf(str(urdf_path), pin.JointModelFreeFlyer()))
     else:
@@ -603,15 +610,15 @@ def has_collision_geometry(urdf_path: str | Path) -> bool:
 
 def build_collision_model(model: pin.Model, urdf_path: Path, root_yaw: float = 0.0,
                           kind: pin.GeometryType = pin.GeometryType.COLLISION,
-                          root_link: str | None = None) -> pin.GeometryModel:
+                          xml: str | None = None) -> pin.GeometryModel:
     """Collision (or ``kind``) GeometryModel of ``urdf_path`` for ``model`` (meshes become coal
     BVHs), with each Collada mesh turned by its declared up axis (:func:`collada_up`) and, for a
     model whose root was turned by ``root_yaw`` [rad] (:func:`turn_root`), the root's geometry
     turned with it. Mesh paths resolve in example-robot-data's folders, then in the URDF's own
     folder and each folder above it, nearest first (a relative ``meshes/x.stl`` beside the URDF;
     ``package://NAME/...`` in the folder holding NAME, wherever the package was unpacked), then
-    in ``ROS_PACKAGE_PATH`` (Pinocchio's own rule). ``root_link``: the model is of the URDF
-    re-rooted there (:func:`urdf_model`). A URDF without any ``<collision>`` element gets its
+    in ``ROS_PACKAGE_PATH`` (Pinocchio's own rule). ``xml``: the text ``model`` was built from
+    (the re-rooted URDF, :func:`rerooted_urdf`). A URDF without any ``<collision>`` element gets its
     ``<visual>`` geometry as collision geometry (:func:`has_collision_geometry` tells).
 
     Raises:
@@ -620,7 +627,6 @@ def build_collision_model(model: pin.Model, urdf_path: Path, root_yaw: float = 0
     here = Path(urdf_path).resolve().parent
     dirs = package_dirs() + [str(d) for d in (here, *here.parents)]
     try:
-        xml = _urdf_xml(urdf_path, root_link)
         if kind == pin.GeometryType.COLLISION and not has_collision_geometry(urdf_path):
             kind = pin.GeometryType.VISUAL
         if xml is None:
@@ -815,17 +821,12 @@ def _build(path: Path, text: str | None = None) -> Robot:
         if not srdf_path.is_file():
             raise RobotConfigError(src, "srdf", f"file not found: {srdf_path}")
     root_link = _string(raw["root_link"], src, "root_link") if "root_link" in raw else None
-    if root_link is not None:
-        import xml.etree.ElementTree as ET
-
-        from .reroot import reroot_urdf
-
-        try:
-            reroot_urdf(urdf_path, root_link)
-        except (ValueError, ET.ParseError) as e:
-            raise RobotConfigError(src, "root_link", str(e).splitlines()[0]) from None
     try:
-        model, continuous = urdf_model(urdf_path, root_link)
+        xml = rerooted_urdf(urdf_path, root_link)
+    except Exception as e:  # noqa: BLE001 - ValueError, or the XML parser's own error
+        raise RobotConfigError(src, "root_link", str(e).splitlines()[0]) from None
+    try:
+        model, continuous = urdf_model(urdf_path, xml)
     except Exception as e:  # noqa: BLE001 - Pinocchio raises bare RuntimeError/ValueError
         raise RobotConfigError(src, "urdf", f"Pinocchio cannot load it: {str(e).splitlines()[0]}") from None
 
@@ -1043,7 +1044,7 @@ def _build(path: Path, text: str | None = None) -> Robot:
         execution=execution, actuated_joints=tuple(joint_names), q_lower=lower, q_upper=upper_lim, v_max=vmax,
         mass=float(pin.computeTotalMass(model)), knee_straight=knee_straight, knee_bend=knee_bend,
         extended_waist_height=z_ext, leg_length=leg_length, foot_y=foot_y, feet_x=feet_x,
-        model_notes=tuple(model_notes), root_yaw=root_yaw, root_link=root_link,
+        model_notes=tuple(model_notes), root_yaw=root_yaw, root_link=root_link, urdf_xml=xml,
     )
     if execution.h_w >= z_ext:
         raise RobotConfigError(src, "execution.h_w", f"{execution.h_w} m is not below the extended-leg waist height "

@@ -204,7 +204,7 @@ def _point_tracks(points: np.ndarray) -> list[AnimationTrack]:
 def _visual_model(robot: Robot) -> pin.GeometryModel:
     """The robot's visual GeometryModel (the URDF's ``<visual>`` meshes)."""
     return build_collision_model(robot.model, robot.urdf_path, robot.root_yaw, pin.GeometryType.VISUAL,
-                                 root_link=robot.root_link)
+                                 xml=robot.urdf_xml)
 
 
 def _support_phases(s: _Shown, samples: np.ndarray) -> list[tuple[int, int, np.ndarray]]:
